@@ -1,0 +1,326 @@
+"""Plans: the value, its JSON file (INTERFACES.md "Exported plan") and the CSV waypoint table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contact_modes import Cone, ContactMode, Scenario, ScenarioError
+from contact_modes.kinematics import Step
+
+from .errors import PlanFormatError
+
+FORMAT = "rrt-inhand-plan"
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One exported step (<= 1 deg of rotation): state at its start, the gripper translation over
+    it (m, world), the planning cone there (rad) and the gripper's world position at its start."""
+
+    angle: float
+    grasp: tuple[float, float]
+    gripper_delta: tuple[float, float]
+    cone: tuple[float, float]
+    gripper_world: tuple[float, float]
+
+    @property
+    def theta(self) -> float:
+        """Gripper direction of the step (rad)."""
+        return math.atan2(self.gripper_delta[1], self.gripper_delta[0])
+
+    @property
+    def margin(self) -> float:
+        """Angular distance (rad) of the direction from the nearer cone edge."""
+        return Cone(*self.cone).margin(self.theta)
+
+
+@dataclass(frozen=True)
+class Segment:
+    mode: ContactMode
+    steps: tuple[PlanStep, ...]
+
+
+@dataclass(frozen=True)
+class PlanPoint:
+    angle: float
+    grasp: tuple[float, float]
+    gripper_world: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned motion in one or more contact modes."""
+
+    scenario: Scenario
+    robust: bool
+    segments: tuple[Segment, ...]
+    final: PlanPoint
+    stats: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def steps(self) -> list[PlanStep]:
+        return [s for seg in self.segments for s in seg.steps]
+
+    @property
+    def start(self) -> PlanPoint:
+        s = self.segments[0].steps[0]
+        return PlanPoint(s.angle, s.grasp, s.gripper_world)
+
+    @property
+    def modes(self) -> list[ContactMode]:
+        return [seg.mode for seg in self.segments]
+
+    def total_slip(self) -> float:
+        """Total in-hand slip (m): the length of the grasp centre's path on the object."""
+        pts = [s.grasp for s in self.steps] + [self.final.grasp]
+        return float(np.sum(np.linalg.norm(np.diff(np.array(pts), axis=0), axis=1)))
+
+    def least_margin(self) -> float:
+        """Least margin (rad) between a step's direction and its cone's edges."""
+        return min(s.margin for s in self.steps)
+
+    # -- construction --------------------------------------------------------------------------
+    @staticmethod
+    def from_steps(scn: Scenario, robust: bool, steps: list[tuple[Step, Cone]],
+                   stats: dict | None = None) -> Plan:
+        """Build a plan from integrated kinematics steps and the cone used at each."""
+        if not steps:
+            raise ValueError("a plan needs at least one step")
+        segments: list[Segment] = []
+        cur_mode = None
+        cur: list[PlanStep] = []
+        for st, cone in steps:
+            s0 = st.start
+            ps = PlanStep(s0.angle, tuple(map(float, s0.grasp)),
+                          (float(st.gripper_delta[0]), float(st.gripper_delta[1])),
+                          (cone.lo, cone.hi), tuple(map(float, s0.gripper)))
+            if cur_mode is None or s0.mode.key != cur_mode.key:
+                if cur:
+                    segments.append(Segment(cur_mode, tuple(cur)))
+                cur_mode, cur = s0.mode, []
+            cur.append(ps)
+        segments.append(Segment(cur_mode, tuple(cur)))
+        end = steps[-1][0].end
+        final = PlanPoint(end.angle, tuple(map(float, end.grasp)), tuple(map(float, end.gripper)))
+        plan = Plan(scn, robust, tuple(segments), final, dict(stats or {}))
+        plan.stats.setdefault("steps", len(steps))
+        plan.stats.setdefault("total_slip_m", plan.total_slip())
+        plan.stats.setdefault("least_margin_deg", math.degrees(plan.least_margin()))
+        return plan
+
+    # -- JSON ----------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        def step_d(s: PlanStep) -> dict:
+            return {"angle": s.angle, "grasp": list(s.grasp),
+                    "gripper_delta": list(s.gripper_delta), "cone": list(s.cone),
+                    "gripper_world": list(s.gripper_world)}
+
+        st = self.start
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "scenario": self.scenario.to_dict(),
+            "robust": self.robust,
+            "start": {"angle": st.angle, "grasp": list(st.grasp),
+                      "gripper_world": list(st.gripper_world)},
+            "segments": [{"mode": seg.mode.to_dict(), "steps": [step_d(s) for s in seg.steps]}
+                         for seg in self.segments],
+            "final": {"angle": self.final.angle, "grasp": list(self.final.grasp),
+                      "gripper_world": list(self.final.gripper_world)},
+            "stats": _jsonable(self.stats),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, allow_nan=False)
+
+    def save(self, path: str | Path) -> None:
+        """Write the plan JSON atomically (a failed write leaves an existing file intact)."""
+        atomic_write(path, self.to_json() + "\n")
+
+    def waypoint_rows(self, speed: float = 0.01) -> list[dict]:
+        """World waypoint table at a nominal gripper ``speed`` (m/s): time_s, gripper x/y (m),
+        object angle (deg), mode label. The executor re-times it under its own limits."""
+        rows = []
+        t = 0.0
+        prev = None
+        for seg in self.segments:
+            for s in seg.steps:
+                if prev is not None:
+                    t += float(np.hypot(s.gripper_world[0] - prev[0], s.gripper_world[1] - prev[1])
+                               ) / speed
+                rows.append({"time_s": t, "gripper_x_m": s.gripper_world[0],
+                             "gripper_y_m": s.gripper_world[1],
+                             "object_angle_deg": math.degrees(s.angle), "mode": seg.mode.label()})
+                prev = s.gripper_world
+        f = self.final
+        t += float(np.hypot(f.gripper_world[0] - prev[0], f.gripper_world[1] - prev[1])) / speed
+        rows.append({"time_s": t, "gripper_x_m": f.gripper_world[0],
+                     "gripper_y_m": f.gripper_world[1],
+                     "object_angle_deg": math.degrees(f.angle),
+                     "mode": self.segments[-1].mode.label()})
+        return rows
+
+    def save_csv(self, path: str | Path, speed: float = 0.01) -> None:
+        buf = io.StringIO()
+        rows = self.waypoint_rows(speed)
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
+        atomic_write(path, buf.getvalue())
+
+
+def atomic_write(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file and rename (never a half-written file)."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=p.parent if str(p.parent) else ".", prefix=f".{p.name}.",
+                               suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+# ------------------------------------------------------------------------------------------
+# loading with validation
+# ------------------------------------------------------------------------------------------
+
+def _num(path: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise PlanFormatError(f"{path}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def _pair(path: str, v) -> tuple[float, float]:
+    if not isinstance(v, list) or len(v) != 2:
+        raise PlanFormatError(f"{path}: expected [x, y], got {v!r}")
+    return (_num(f"{path}[0]", v[0]), _num(f"{path}[1]", v[1]))
+
+
+def plan_from_dict(d: Any) -> Plan:
+    """Validate a plan dict (format, version, units, finite numbers) and build the value."""
+    if not isinstance(d, dict):
+        raise PlanFormatError("plan: expected a JSON object")
+    if d.get("format") != FORMAT:
+        raise PlanFormatError(f"format: expected {FORMAT!r}, got {d.get('format')!r} "
+                              "(not an rrt-inhand plan)")
+    if d.get("version") != VERSION:
+        raise PlanFormatError(f"version: this rrt-inhand reads plan version {VERSION}, "
+                              f"the file is version {d.get('version')!r}")
+    for k in ("scenario", "robust", "segments", "final"):
+        if k not in d:
+            raise PlanFormatError(f"{k}: missing key")
+    try:
+        scn = Scenario.from_dict(d["scenario"])
+    except ScenarioError as exc:
+        raise PlanFormatError(f"scenario.{exc}") from None
+    if not isinstance(d["robust"], bool):
+        raise PlanFormatError(f"robust: expected true or false, got {d['robust']!r}")
+    segs_raw = d["segments"]
+    if not isinstance(segs_raw, list) or not segs_raw:
+        raise PlanFormatError("segments: expected a non-empty list")
+    segments = []
+    for i, seg in enumerate(segs_raw):
+        p = f"segments[{i}]"
+        if not isinstance(seg, dict) or "mode" not in seg or "steps" not in seg:
+            raise PlanFormatError(f"{p}: expected {{mode, steps}}")
+        try:
+            mode = ContactMode.from_dict(seg["mode"], f"{p}.mode")
+            scn.check_mode(mode, f"{p}.mode")
+        except ScenarioError as exc:
+            raise PlanFormatError(str(exc)) from None
+        if not isinstance(seg["steps"], list) or not seg["steps"]:
+            raise PlanFormatError(f"{p}.steps: expected a non-empty list")
+        steps = []
+        for j, s in enumerate(seg["steps"]):
+            q = f"{p}.steps[{j}]"
+            if not isinstance(s, dict):
+                raise PlanFormatError(f"{q}: expected an object")
+            for k in ("angle", "grasp", "gripper_delta", "cone"):
+                if k not in s:
+                    raise PlanFormatError(f"{q}.{k}: missing key")
+            cone = _pair(f"{q}.cone", s["cone"])
+            if cone[1] < cone[0] or abs(cone[0]) > math.pi + 1e-9:
+                raise PlanFormatError(f"{q}.cone: expected [lo, hi] in radians, lo in (-pi, pi], "
+                                      f"hi >= lo, got {s['cone']!r}")
+            angle = _num(f"{q}.angle", s["angle"])
+            if abs(angle) > 4 * math.pi:
+                raise PlanFormatError(f"{q}.angle: {angle!r} is not an angle in radians")
+            gw = _pair(f"{q}.gripper_world", s["gripper_world"]) if "gripper_world" in s else None
+            steps.append(PlanStep(angle, _pair(f"{q}.grasp", s["grasp"]),
+                                  _pair(f"{q}.gripper_delta", s["gripper_delta"]), cone,
+                                  gw if gw is not None else (math.nan, math.nan)))
+        segments.append(Segment(mode, tuple(steps)))
+    fin = d["final"]
+    if not isinstance(fin, dict) or "angle" not in fin or "grasp" not in fin:
+        raise PlanFormatError("final: expected {angle, grasp}")
+    steps_all = [s for seg in segments for s in seg.steps]
+    # consecutive steps are small (<= 1 deg) by the format
+    angles = [s.angle for s in steps_all] + [_num("final.angle", fin["angle"])]
+    if np.any(np.abs(np.diff(angles)) > math.radians(1.0) + 1e-9):
+        raise PlanFormatError("segments: a step rotates the object by more than 1 deg "
+                              "(angles must be radians)")
+    if any(math.isnan(s.gripper_world[0]) for s in steps_all):
+        # files from other tools may omit gripper_world: integrate the deltas from the start
+        start = d.get("start", {}).get("gripper_world")
+        p0 = np.array(_pair("start.gripper_world", start)) if start is not None else np.zeros(2)
+        rebuilt = []
+        for seg in segments:
+            ss = []
+            for s in seg.steps:
+                ss.append(PlanStep(s.angle, s.grasp, s.gripper_delta, s.cone,
+                                   (float(p0[0]), float(p0[1]))))
+                p0 = p0 + np.array(s.gripper_delta)
+            rebuilt.append(Segment(seg.mode, tuple(ss)))
+        segments = rebuilt
+        fin_gw = (float(p0[0]), float(p0[1]))
+    else:
+        last = steps_all[-1]
+        fin_gw = _pair("final.gripper_world", fin["gripper_world"]) if "gripper_world" in fin \
+            else (last.gripper_world[0] + last.gripper_delta[0],
+                  last.gripper_world[1] + last.gripper_delta[1])
+    final = PlanPoint(angles[-1], _pair("final.grasp", fin["grasp"]), fin_gw)
+    stats = d.get("stats", {})
+    return Plan(scn, d["robust"], tuple(segments), final, stats if isinstance(stats, dict) else {})
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read and validate a plan JSON file; raises :class:`PlanFormatError` with the key at fault."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PlanFormatError(f"{p}: no such plan file") from None
+    except (IsADirectoryError, UnicodeDecodeError) as exc:
+        raise PlanFormatError(f"{p}: not a readable plan file ({exc.__class__.__name__})") from None
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlanFormatError(f"{p}: not valid JSON ({exc})") from None
+    return plan_from_dict(d)

@@ -1,0 +1,100 @@
+"""A planning problem: scenario plus the choices that make its cone oracle (built once, solved
+by any :class:`Planner`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from contact_modes import Cone, ContactMode, Scenario, nominal_oracle, vertex_oracle
+from contact_modes.cones import box_robust_cone
+from contact_modes.geometry import point_in_polygon
+from contact_modes.kinematics import State, initial_state, penetration
+
+MAX_STEP = math.radians(1.0)
+
+
+@dataclass(frozen=True)
+class PlanningProblem:
+    """What to plan: the scenario and how cones are judged.
+
+    ``robust`` plans with the robust cone (default when the scenario declares uncertainty);
+    ``robust_method`` is ``"vertex"`` (paper eq. 13) or ``"box"`` (conservative);
+    ``step`` (rad) is the largest rotation increment of an exported step (<= 1 deg);
+    ``penetration_tol`` (m) how far a non-contact vertex may sink into a surface.
+    """
+
+    scenario: Scenario
+    robust: bool | None = None
+    robust_method: str = "vertex"
+    step: float = MAX_STEP
+    integrator: str = "rk2"
+    penetration_tol: float = 1e-4
+    _cache: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.robust is None:
+            object.__setattr__(self, "robust", self.scenario.is_uncertain)
+        if self.robust_method not in ("vertex", "box"):
+            raise ValueError(f"robust_method must be 'vertex' or 'box', not {self.robust_method!r}")
+        if not 0 < self.step <= MAX_STEP + 1e-12:
+            raise ValueError("step must be in (0, 1 deg]")
+
+    @property
+    def direction(self) -> int:
+        """Sign of the angle change from start to goal."""
+        return 1 if self.scenario.task.goal_angle >= self.scenario.task.start_angle else -1
+
+    def cone(self, angle: float, grasp, mode: ContactMode | None = None) -> Cone | None:
+        """The planning cone at a state: robust (per ``robust_method``) or nominal (rad)."""
+        m = self.scenario.mode if mode is None else mode
+        if not self.robust:
+            return nominal_oracle(self.scenario, m).intersection(angle, grasp).cone
+        if self.robust_method == "box":
+            return box_robust_cone(self.scenario, angle, grasp, m).cone
+        return vertex_oracle(self.scenario, m).intersection(angle, grasp).cone
+
+    def start_state(self) -> State:
+        return initial_state(self.scenario)
+
+    def invalid_reason(self, state: State) -> str | None:
+        """Why a state is not valid (grasp off the object or outside the region, penetration),
+        or ``None``. The cone is checked separately."""
+        scn = self.scenario
+        g = np.array(state.grasp)
+        if not point_in_polygon(g, scn.object.vertices_array):
+            return "the grasp centre left the object"
+        region = scn.task.grasp_region
+        if region is not None and not (region[0][0] <= g[0] <= region[1][0]
+                                       and region[0][1] <= g[1] <= region[1][1]):
+            return "the grasp centre left task.grasp_region"
+        pen = penetration(scn, state, self.penetration_tol)
+        if pen:
+            v, s, d = pen[0]
+            return f"vertex {v} penetrates {s} by {d * 1e3:.2f} mm"
+        return None
+
+    def goal_error(self, state: State) -> tuple[float, float]:
+        """(angle error rad, grasp error m or 0 without a goal grasp)."""
+        t = self.scenario.task
+        ea = abs(state.angle - t.goal_angle)
+        eg = 0.0
+        if t.goal_grasp is not None:
+            eg = float(np.hypot(state.grasp[0] - t.goal_grasp[0], state.grasp[1] - t.goal_grasp[1]))
+        return ea, eg
+
+    def at_goal(self, state: State) -> bool:
+        t = self.scenario.task
+        ea, eg = self.goal_error(state)
+        ok_mode = t.goal_contacts is None or state.mode.key == t.goal_contacts.key
+        return ea <= t.goal_angle_tolerance and eg <= t.goal_grasp_tolerance and ok_mode
+
+
+class Planner(Protocol):
+    """Plug-in point: anything that turns a problem into a plan (or raises NoPlanFound)."""
+
+    def solve(self, problem: PlanningProblem):  # -> rrt_inhand.plan.Plan
+        ...
