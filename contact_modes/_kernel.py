@@ -431,6 +431,53 @@ def cones_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snorm
             hi[i] = math.nan
 
 
+NO_COMMON = 6  # every point's cone is non-empty but they share no direction
+
+
+def intersect_batch(lo, hi, status):
+    """Intersection of the arcs ``[lo_i, hi_i]`` on the circle (paper eq. 13).
+
+    Returns (lo, hi, status, split). When the intersection falls in several pieces the widest
+    is kept (each piece starts at some ``lo_j``). An empty member makes it empty.
+    """
+    n = lo.shape[0]
+    split = False
+    for i in range(n):
+        if status[i] != OK and status[i] != SPLIT:
+            return math.nan, math.nan, status[i], False
+        if status[i] == SPLIT:
+            split = True
+    if n == 1:
+        return lo[0], hi[0], OK, split
+    best = -1.0
+    best_j = -1
+    for j in range(n):
+        reach = 1e300
+        ok = True
+        for i in range(n):
+            off = _mod2pi(lo[j] - lo[i])
+            w = hi[i] - lo[i]
+            if off > w + 1e-15:
+                ok = False
+                break
+            reach = min(reach, w - off)
+        if ok and reach > best:
+            best = reach
+            best_j = j
+    if best_j < 0:
+        return math.nan, math.nan, NO_COMMON, split
+    start = _wrap(lo[best_j])
+    return start, start + max(best, 0.0), OK, split
+
+
+def robust_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                 grasp_off, com, mass, verts, surf_mu, corner_mu, tau, lo, hi, status):
+    """Cones at every parameter point and their intersection: (lo, hi, status, split)."""
+    cones_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                grasp_off, com, mass, verts, surf_mu, corner_mu, tau, lo, hi, status)
+    return intersect_batch(lo, hi, status)
+
+
 def _maybe_jit():
     try:
         import numba
@@ -440,7 +487,7 @@ def _maybe_jit():
     jit = numba.njit(cache=True, fastmath=False)
     for name in ("_wrap", "_mod2pi", "_trig_roots", "contact_geometry", "loads", "arc_setup",
                  "direction_ellipse", "_seg_range", "admissible_pieces", "cone_from_loads",
-                 "cone_slide1", "cones_batch"):
+                 "cone_slide1", "cones_batch", "intersect_batch", "robust_batch"):
         g[name] = jit(g[name])
 
 

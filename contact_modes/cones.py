@@ -33,6 +33,7 @@ STATUS_TEXT = {
     K.CONTRADICTION: "a sliding contact would move against its declared slide direction",
     K.DEGENERATE: "degenerate or unsupported contact configuration",
     K.SPLIT: "feasible; the admissible arc is split in two, the wider direction arc is kept",
+    K.NO_COMMON: "the cones of the uncertainty box have no common direction",
 }
 
 
@@ -261,24 +262,33 @@ class ConeOracle:
         self._lo = np.empty(m)
         self._hi = np.empty(m)
         self._st = np.empty(m, dtype=np.int64)
+        e, p = self.enc, self.params
+        # argument tuple of the kernel, built once: the oracle runs per propagation step
+        self._args = (e.omega, e.kind, e.ctype, e.cidx, e.eidx, e.along, e.slide, e.snormal,
+                      p.grasp_off, p.com, p.mass, p.verts, p.surf_mu, p.corner_mu, p.tau,
+                      self._lo, self._hi, self._st)
+
+    def __len__(self) -> int:
+        return len(self.params)
 
     def cones(self, angle: float, grasp: Vec2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        e, p = self.enc, self.params
-        K.cones_batch(float(angle), float(grasp[0]), float(grasp[1]), e.omega, e.kind, e.ctype,
-                      e.cidx, e.eidx, e.along, e.slide, e.snormal, p.grasp_off, p.com, p.mass,
-                      p.verts, p.surf_mu, p.corner_mu, p.tau, self._lo, self._hi, self._st)
+        """Per-point cones: ``lo``, ``hi`` (rad, NaN where empty) and kernel status codes."""
+        K.cones_batch(float(angle), float(grasp[0]), float(grasp[1]), *self._args)
         return self._lo.copy(), self._hi.copy(), self._st.copy()
 
     def intersection(self, angle: float, grasp: Vec2) -> ConeResult:
-        lo, hi, st = self.cones(angle, grasp)
-        bad = (st != K.OK) & (st != K.SPLIT)
-        if bad.any():
-            return ConeResult(None, STATUS_TEXT[int(st[bad][0])])
-        res = intersect_arcs(lo, hi)
-        if res is None:
-            return ConeResult(None, "the cones of the uncertainty box have no common direction")
-        split = bool((st == K.SPLIT).any())
-        return ConeResult(Cone(res[0], res[1], split), STATUS_TEXT[K.SPLIT if split else K.OK])
+        """Intersection of the per-point cones (paper eq. 13), with the reason when empty."""
+        lo, hi, st, split = K.robust_batch(float(angle), float(grasp[0]), float(grasp[1]),
+                                           *self._args)
+        if st != K.OK:
+            return ConeResult(None, STATUS_TEXT[st])
+        return ConeResult(Cone(lo, hi, split), STATUS_TEXT[K.SPLIT if split else K.OK])
+
+    def cone(self, angle: float, grasp: Vec2) -> Cone | None:
+        """The intersection cone only (``None`` when empty): the planners' hot path."""
+        lo, hi, st, split = K.robust_batch(float(angle), float(grasp[0]), float(grasp[1]),
+                                           *self._args)
+        return Cone(lo, hi, split) if st == K.OK else None
 
 
 def intersect_arcs(lo: np.ndarray, hi: np.ndarray) -> tuple[float, float] | None:
@@ -287,22 +297,10 @@ def intersect_arcs(lo: np.ndarray, hi: np.ndarray) -> tuple[float, float] | None
     The intersection's pieces each start at some ``lo_j``; when it falls in several pieces the
     widest is kept (a subset, so still safe).
     """
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    if lo.size == 1:
-        return float(lo[0]), float(hi[0])
-    w = hi - lo
-    # off[j, i]: where lo_j sits within arc i, measured from lo_i
-    off = np.mod(lo[:, None] - lo[None, :], TWO_PI)
-    inside = off <= w[None, :] + 1e-15
-    ok = inside.all(axis=1)
-    if not ok.any():
-        return None
-    reach = np.min(w[None, :] - off, axis=1)
-    reach = np.where(ok, reach, -np.inf)
-    j = int(np.argmax(reach))
-    start = wrap_angle(float(lo[j]))
-    return start, start + max(float(reach[j]), 0.0)
+    lo = np.ascontiguousarray(lo, dtype=float)
+    hi = np.ascontiguousarray(hi, dtype=float)
+    a, b, st, _ = K.intersect_batch(lo, hi, np.zeros(lo.shape[0], dtype=np.int64))
+    return (float(a), float(b)) if st == K.OK else None
 
 
 @lru_cache(maxsize=256)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -103,6 +104,7 @@ class ArcSolver:
         pieces = np.empty((2, 2))
         n = K.admissible_pieces(self.arc, self.dell, pieces)
         self.pieces = pieces[:n].copy()
+        self._pieces = [(float(a), float(b)) for a, b in self.pieces]
 
     # -- arc points ---------------------------------------------------------------------------
     def t_at(self, th: np.ndarray) -> np.ndarray:
@@ -128,33 +130,37 @@ class ArcSolver:
         return np.concatenate(out)
 
     def decompose_param(self, th: float, theta: float | None = None) -> Decomposition:
-        t = self.t_at(np.array(th))
+        a = self.arc
+        c, s = math.cos(th), math.sin(th)
+        t = np.array([a[0] + a[2] * c + a[3] * s, a[1] + a[4] * c + a[5] * s])
         if theta is None:
             d = self.directions_at(np.array(th))
             theta = math.atan2(d[1], d[0])
         return _decomp_from_t(theta, self.L, self.tau, t)
 
-    def params_for_direction(self, theta: float) -> np.ndarray:
+    def params_for_direction(self, theta: float) -> list[float]:
         """Ellipse parameters whose direction is exactly ``theta`` (rad), admissible only."""
-        u = np.array([math.cos(theta), math.sin(theta)])
+        ux, uy = math.cos(theta), math.sin(theta)
         d = self.dell
-        a0 = d[0] * u[1] - d[1] * u[0]
-        b0 = d[2] * u[1] - d[3] * u[0]
-        c0 = d[4] * u[1] - d[5] * u[0]
+        dcx, dcy, uxx, uxy, vxx, vxy = (float(v) for v in d[:6])
+        # (d_c + U cos + V sin) x u = 0 (closed form, MECHANICS 5)
+        a0 = dcx * uy - dcy * ux
+        b0 = uxx * uy - uxy * ux
+        c0 = vxx * uy - vxy * ux
         r = math.hypot(b0, c0)
         if r < 1e-300 or abs(a0) > r:
-            return np.empty(0)
+            return []
         base = math.atan2(c0, b0)
         delta = math.acos(max(-1.0, min(1.0, -a0 / r)))
         found = []
         for root in (base + delta, base - delta):
-            for a, b in self.pieces:
+            for a, b in self._pieces:
                 x = a + (root - a) % (2 * math.pi)
                 if a < x < b:
-                    dd = self.directions_at(np.array(x))
-                    if dd @ u > 0:
+                    cx, sx = math.cos(x), math.sin(x)
+                    if (dcx + uxx * cx + vxx * sx) * ux + (dcy + uxy * cx + vxy * sx) * uy > 0:
                         found.append(x)
-        return np.array(found)
+        return found
 
     def decompose(self, theta: float) -> Decomposition:
         """Decompose gripper direction ``theta`` (rad); least slip when several arc points fit."""
@@ -184,9 +190,10 @@ class ArcSolver:
         v_w[:2] += b2 * self.slide_dir
         return Decomposition(theta, base.W, t, base.alpha, base.v_h, v_w, lam * u, float(b2))
 
-    def least_slip(self, allowed=None, n: int = 720) -> Decomposition | None:
+    def least_slip(self, cone=None, inset: float = 0.0, n: int = 720) -> Decomposition | None:
         """The admissible arc point of least in-hand slip (MECHANICS section 8) whose direction
-        satisfies ``allowed(theta)`` (a predicate on rad), refined by bisection at the boundary."""
+        lies in ``cone`` at least ``inset`` rad inside its edges (any cone: ``None``), refined by
+        bisection where that constraint switches (the optimum sits on a cone edge)."""
         if self.status != K.OK or self.kind == K.KIND_SLIDE1:
             return None
         ths = self.sample(n)
@@ -197,14 +204,19 @@ class ArcSolver:
         t = self.t_at(ths)
         W = self.L[0] + t[:, :1] * self.L[1] + t[:, 1:] * self.L[2]
         slip = np.hypot(W[:, 0], W[:, 1]) * self.tau[2] / (self.tau[0] * np.abs(W[:, 2]))
-        ok = np.array([allowed(x) for x in theta]) if allowed is not None else np.ones(len(ths),
-                                                                                        bool)
+        if cone is None:
+            ok = np.ones(len(ths), bool)
+        else:
+            off = np.mod(theta - cone.lo, 2 * math.pi)
+            ok = (off >= inset) & (off <= cone.width - inset)
         if not ok.any():
             return None
+
+        def allowed(th: float) -> bool:
+            return cone is None or cone.margin(th) >= inset
+
         i = int(np.argmin(np.where(ok, slip, np.inf)))
         best = ths[i]
-        # the optimum usually sits where `allowed` switches: bisect towards the lower-slip side
-        step = (ths[1] - ths[0]) if len(ths) > 1 else 0.0
         for nb in (i - 1, i + 1):
             if 0 <= nb < len(ths) and not ok[nb] and slip[nb] < slip[i]:
                 a, b = ths[i], ths[nb]
@@ -217,8 +229,13 @@ class ArcSolver:
                         b = m
                 best = a
                 break
-        del step
         return self.decompose_param(best)
+
+
+@lru_cache(maxsize=64)
+def arc_solver(scn: Scenario, angle: float, gx: float, gy: float, mode: ContactMode) -> ArcSolver:
+    """Cached :class:`ArcSolver` (planners ask for the same state's arc several times)."""
+    return ArcSolver(scn, angle, (gx, gy), mode)
 
 
 def decompose(scn: Scenario, angle: float, grasp: Vec2, mode: ContactMode | None,
@@ -272,12 +289,15 @@ def solve_origin(scn: Scenario, angle: float, mode: ContactMode,
             return np.array(scn.corner(c.corner).point) - R @ contact_point_obj(scn, c)
     vcs = [c for c in mode.contacts if isinstance(c, VertexContact)]
     if len(vcs) >= 2:
-        A = np.array([scn.surface(c.surface).normal for c in vcs[:2]])
-        b = np.array([np.dot(scn.surface(c.surface).normal,
-                             np.array(scn.surface(c.surface).point) - R @ contact_point_obj(scn, c))
-                      for c in vcs[:2]])
-        if abs(np.linalg.det(A)) > 1e-9:
-            return np.linalg.solve(A, b)
+        s1, s2 = scn.surface(vcs[0].surface), scn.surface(vcs[1].surface)
+        (n1x, n1y), (n2x, n2y) = s1.normal, s2.normal
+        det = n1x * n2y - n1y * n2x
+        if abs(det) > 1e-9:
+            p1 = R @ contact_point_obj(scn, vcs[0])
+            p2 = R @ contact_point_obj(scn, vcs[1])
+            b1 = n1x * (s1.point[0] - p1[0]) + n1y * (s1.point[1] - p1[1])
+            b2 = n2x * (s2.point[0] - p2[0]) + n2y * (s2.point[1] - p2[1])
+            return np.array([(b1 * n2y - n1y * b2) / det, (n1x * b2 - b1 * n2x) / det])
     if len(vcs) >= 1:
         c = vcs[0]
         s = scn.surface(c.surface)
@@ -309,7 +329,7 @@ def initial_state(scn: Scenario, angle: float | None = None, grasp: Vec2 | None 
 
 def _rates(scn: Scenario, state: State, theta: float):
     """d/d(rotation) of (angle, grasp, gripper, corner alongs) for direction theta."""
-    dec = ArcSolver(scn, state.angle, state.grasp, state.mode).decompose(theta)
+    dec = arc_solver(scn, state.angle, state.grasp[0], state.grasp[1], state.mode).decompose(theta)
     om = state.mode.omega
     R = rot(state.angle)
     dgrasp = -(R.T @ dec.v_h[:2])

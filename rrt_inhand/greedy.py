@@ -45,11 +45,7 @@ class GreedyPlanner:
                     f"the {'robust' if problem.robust else 'nominal'} cone is empty at "
                     f"{math.degrees(state.angle):.2f} deg", state.angle)
             inset = min(self.edge_inset, 0.49 * cone.width)
-
-            def allowed(th, c=cone, m=inset):
-                return c.margin(th) >= m
-
-            best = ArcSolver(scn, state.angle, state.grasp, state.mode).least_slip(allowed)
+            best = ArcSolver(scn, state.angle, state.grasp, state.mode).least_slip(cone, inset)
             if best is None:
                 raise NoPlanFound(f"no nominal arc point inside the cone at "
                                   f"{math.degrees(state.angle):.2f} deg", state.angle)
