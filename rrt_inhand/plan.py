@@ -21,6 +21,8 @@ from .errors import PlanFormatError
 
 FORMAT = "rrt-inhand-plan"
 VERSION = 1
+# stats that differ between identical runs stay out of the file (same seed, same bytes)
+VOLATILE_STATS = ("planning_time_s",)
 
 
 @dataclass(frozen=True)
@@ -138,7 +140,7 @@ class Plan:
                          for seg in self.segments],
             "final": {"angle": self.final.angle, "grasp": list(self.final.grasp),
                       "gripper_world": list(self.final.gripper_world)},
-            "stats": _jsonable(self.stats),
+            "stats": _jsonable({k: v for k, v in self.stats.items() if k not in VOLATILE_STATS}),
         }
 
     def to_json(self) -> str:
@@ -184,11 +186,14 @@ class Plan:
 def atomic_write(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` via a temporary file and rename (never a half-written file)."""
     p = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=p.parent if str(p.parent) else ".", prefix=f".{p.name}.",
-                               suffix=".tmp")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

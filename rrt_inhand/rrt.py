@@ -199,20 +199,33 @@ class RRTPlanner:
         def valid(x):
             return problem.invalid_reason(x_to_state(x, mode)) is None
 
+        goal_grasp = None if t.goal_grasp is None else np.array(t.goal_grasp)
+
         def preferred(x):
-            # the cone edge of least in-hand slip (the greedy planner's side, MECHANICS 8)
+            # without a goal grasp: the cone edge of least in-hand slip (the greedy planner's
+            # side, MECHANICS 8); with one: the direction whose slip heads for the goal grasp
             c = cone(x)
             if c is None:
                 return 0.0
             sol = arc_solver(scn, float(x[0]), float(x[1]), float(x[2]), mode)
-            best, best_slip = c[0], math.inf
-            for th in c:
+            if goal_grasp is None:
+                cands = c
+            else:
+                cands = [c[0] + f * (c[1] - c[0]) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
+                R = np.array([[math.cos(x[0]), -math.sin(x[0])], [math.sin(x[0]), math.cos(x[0])]])
+                need = (goal_grasp - x[1:3]) / max(abs(goal_angle - float(x[0])), 1e-3)
+            best, best_cost = c[0], math.inf
+            for th in cands:
                 try:
-                    sl = sol.decompose(th).slip
+                    dec = sol.decompose(th)
                 except ModeError:
                     continue
-                if sl < best_slip:
-                    best, best_slip = th, sl
+                if goal_grasp is None:
+                    cost = dec.slip
+                else:
+                    cost = float(np.hypot(*(-(R.T @ dec.v_h[:2]) - need)))
+                if cost < best_cost:
+                    best, best_cost = th, cost
             return best
 
         goal = ob.GoalSpec(t.goal_angle, 1e-9, t.goal_grasp, t.goal_grasp_tolerance)
@@ -223,6 +236,8 @@ class RRTPlanner:
                                  time_limit=self.time_limit, max_iterations=self.max_iterations,
                                  preferred_weight=weight, preferred_power=self.slip_power,
                                  solutions=self.solutions, goal_bias=self.goal_bias)
+        if progress is not None:
+            progress(0, 1)
         t0 = time.perf_counter()
         res = ob.plan(kp, opts)
         elapsed = time.perf_counter() - t0

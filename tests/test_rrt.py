@@ -1,0 +1,143 @@
+"""The OMPL kinodynamic RRT with the robust cone as oracle (issue: RRT and plans as files)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from contact_modes.kinematics import initial_state, step
+from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
+from rrt_inhand.rrt import RRTPlanner, x_to_state
+
+
+def _check_step_by_step(plan, problem):
+    """Every step's direction lies in the cone at its state, every next state is the forward
+    kinematics prediction (MECHANICS 6), and the cone stored is the one at that state."""
+    scn = problem.scenario
+    steps = plan.steps
+    state = initial_state(scn)
+    assert state.angle == steps[0].angle and state.grasp == steps[0].grasp
+    for k, st in enumerate(steps):
+        cone = problem.cone(st.angle, st.grasp, plan.segments[0].mode)
+        assert cone is not None
+        assert (cone.lo, cone.hi) == pytest.approx(st.cone, abs=1e-12)
+        theta = math.atan2(st.gripper_delta[1], st.gripper_delta[0])
+        assert cone.contains(theta, tol=1e-9), k
+        nxt = steps[k + 1] if k + 1 < len(steps) else plan.final
+        h = abs(nxt.angle - st.angle)
+        assert 0 < h <= math.radians(1.0) + 1e-12
+        pred = step(scn, state, theta, h, problem.integrator)
+        np.testing.assert_allclose(pred.end.grasp, nxt.grasp, atol=1e-12)
+        np.testing.assert_allclose(pred.gripper_delta, st.gripper_delta, atol=1e-12)
+        np.testing.assert_allclose(state.gripper, st.gripper_world, atol=1e-12)
+        state = pred.end
+    assert plan.final.angle == scn.task.goal_angle  # the last increment lands on the goal
+
+
+@pytest.fixture(scope="module")
+def plans():
+    out = {}
+    for name, robust in (("s1-single-pivot", True), ("s2-two-point", True),
+                         ("s3-edge-pivot", False)):
+        scn = load_scenario(name)
+        problem = PlanningProblem(scn, robust=robust)
+        out[name] = (problem, RRTPlanner(seed=3, time_limit=60).solve(problem))
+    return out
+
+
+@pytest.mark.parametrize("name", ["s1-single-pivot", "s2-two-point", "s3-edge-pivot"])
+def test_plan_checked_step_by_step(plans, name):
+    problem, res = plans[name]
+    assert res.plan.robust == problem.robust
+    _check_step_by_step(res.plan, problem)
+
+
+@pytest.mark.parametrize("name", ["s1-single-pivot", "s2-two-point"])
+def test_slip_at_most_twice_the_robust_greedy_plan(plans, name):
+    problem, res = plans[name]
+    greedy = GreedyPlanner().solve(problem)
+    assert res.plan.total_slip() <= 2.0 * greedy.total_slip() + 1e-12
+    assert res.plan.stats["slip_budget_m"] == pytest.approx(2.0 * greedy.total_slip())
+    # margins: the RRT keeps away from the cone edges, the greedy plan sits on them
+    assert res.plan.least_margin() > 0 and abs(greedy.least_margin()) < 1e-6
+
+
+def test_tree_is_consistent(plans):
+    problem, res = plans["s2-two-point"]
+    tree, plan = res.tree, res.plan
+    assert tree.vertices.shape[1] == 3 and len(tree.edges) == len(tree.edge_paths)
+    # the solution runs from the start vertex to the goal along tree edges
+    sol = tree.solution
+    np.testing.assert_array_equal(tree.vertices[sol[0]],
+                                  [plan.start.angle, *plan.start.grasp])
+    assert tree.vertices[sol[-1]][0] == problem.scenario.task.goal_angle
+    edges = {tuple(e) for e in tree.edges.tolist()}
+    assert all((a, b) in edges for a, b in zip(sol, sol[1:], strict=False))
+    # world paths: finite, and the solution's paths join up into the plan's gripper path
+    child_path = {int(b): p for (a, b), p in zip(tree.edges, tree.edge_paths, strict=True)}
+    joined = np.vstack([child_path[v][:-1] for v in sol[1:]] + [child_path[sol[-1]][-1:]])
+    expect = np.array([s.gripper_world for s in plan.steps] + [plan.final.gripper_world])
+    np.testing.assert_allclose(joined, expect, atol=1e-12)
+    d = tree.to_dict()
+    assert set(d) >= {"vertices", "edges", "edge_paths", "edge_modes", "solution"}
+
+
+def test_goal_grasp_variant_solved_by_rrt_missed_by_greedy():
+    scn = load_scenario("s2-goal-grasp")
+    problem = PlanningProblem(scn)
+    greedy = GreedyPlanner().solve(problem)
+    gg = np.array(scn.task.goal_grasp)
+    assert np.linalg.norm(np.array(greedy.final.grasp) - gg) > scn.task.goal_grasp_tolerance
+    res = RRTPlanner(seed=0, time_limit=60).solve(problem)
+    assert np.linalg.norm(np.array(res.plan.final.grasp) - gg) <= scn.task.goal_grasp_tolerance
+    assert res.plan.final.angle == scn.task.goal_angle
+
+
+@pytest.mark.parametrize("algorithm", ["kpiece", "est"])
+def test_other_ompl_planners(algorithm):
+    scn = load_scenario("s1-single-pivot")
+    problem = PlanningProblem(scn)
+    res = RRTPlanner(algorithm=algorithm, seed=1, time_limit=60).solve(problem)
+    _check_step_by_step(res.plan, problem)
+    assert res.plan.stats["planner"] == algorithm
+
+
+def test_low_friction_no_plan():
+    scn = load_scenario("s1-low-friction")
+    with pytest.raises(NoPlanFound) as ei:
+        RRTPlanner(seed=0, time_limit=5).solve(PlanningProblem(scn, robust=False))
+    assert math.degrees(ei.value.blocking_angle) == pytest.approx(90.0)
+
+
+def test_state_vector_round_trip(s3):
+    st = initial_state(s3)
+    from rrt_inhand.rrt import state_to_x
+
+    back = x_to_state(state_to_x(st), st.mode)
+    assert back == st
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "rrt_inhand", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_same_seed_identical_files_and_exit_3(tmp_path):
+    outs = []
+    for i in range(2):
+        p, c, t = tmp_path / f"p{i}.json", tmp_path / f"w{i}.csv", tmp_path / f"t{i}.json"
+        r = _run("plan", "s1-single-pivot", "--out", str(p), "--csv", str(c), "--tree", str(t),
+                 "--seed", "5", "--time-limit", "60")
+        assert r.returncode == 0, r.stderr
+        outs.append((p.read_bytes(), c.read_bytes(), t.read_bytes()))
+    assert outs[0] == outs[1]
+    r = _run("plan", "s1-low-friction", "--out", str(tmp_path / "x.json"), "--naive")
+    assert r.returncode == 3
+    assert "90.00 deg" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x.json").exists()
+    show = _run("show", str(tmp_path / "p0.json"))
+    assert show.returncode == 0 and "in-hand slip mm" in show.stdout
