@@ -1,0 +1,65 @@
+"""Execute plans on robots: time parameterisation, drivers (MuJoCo, TCP), the reference
+server and the executor loop with its report (``ARCHITECTURE.md``, Executor)."""
+
+from __future__ import annotations
+
+from rrt_inhand.executor.driver import (
+    Driver,
+    KinematicDriver,
+    Limits,
+    LimitViolation,
+    ObjectObservation,
+    RobotState,
+    Setpoint,
+    StartPose,
+)
+from rrt_inhand.executor.execute import (
+    ContactReport,
+    ExecutionProgress,
+    ExecutionReport,
+    execute,
+)
+from rrt_inhand.executor.trajectory import (
+    Trajectory,
+    plan_waypoints,
+    time_parameterise,
+    trajectory_from_plan,
+)
+
+__all__ = [
+    "ContactReport",
+    "Driver",
+    "ExecutionProgress",
+    "ExecutionReport",
+    "KinematicDriver",
+    "LimitViolation",
+    "Limits",
+    "ObjectObservation",
+    "RobotState",
+    "Setpoint",
+    "StartPose",
+    "Trajectory",
+    "execute",
+    "open_driver",
+    "plan_waypoints",
+    "time_parameterise",
+    "trajectory_from_plan",
+]
+
+
+def open_driver(spec: str, **options) -> Driver:
+    """A driver from a short spec: ``"sim"`` (MuJoCo; ``options`` are
+    :class:`~rrt_inhand.executor.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
+    robot) or ``"tcp://HOST:PORT"`` (``options`` go to
+    :class:`~rrt_inhand.executor.tcp.TcpDriver`). :class:`ValueError` for anything else."""
+    if spec == "sim":
+        from rrt_inhand.executor.sim import SimDriver, SimOptions
+
+        return SimDriver(SimOptions(**options))
+    if spec == "kinematic":
+        return KinematicDriver(**options)
+    if spec.startswith("tcp://"):
+        from rrt_inhand.executor.tcp import TcpDriver
+
+        return TcpDriver(spec, **options)
+    raise ValueError(f"robot must be 'sim', 'kinematic' or 'tcp://HOST:PORT', got {spec!r}")
