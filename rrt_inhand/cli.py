@@ -11,6 +11,7 @@ import json
 import math
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 
 from contact_modes import (
@@ -316,6 +317,19 @@ def cmd_execute(args) -> int:
     return EXIT_OK if report.ok else EXIT_ROBOT
 
 
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    t0 = time.perf_counter()
+
+    def log(msg: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    reproduce(args.out, quick=args.quick, log=log)
+    print(f"wrote {args.out}/report.md and {args.out}/results.json", file=sys.stderr)
+    return EXIT_OK
+
+
 def cmd_robot_server(args) -> int:
     from .executor import server
 
@@ -377,6 +391,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-speed", type=float, default=0.01, help="m/s")
     s.add_argument("--max-accel", type=float, default=0.1, help="m/s^2")
     s.set_defaults(func=cmd_execute)
+
+    s = sub.add_parser("reproduce", help="the paper's experiments in simulation, as a report")
+    s.add_argument("--out", required=True, help="directory for report.md, results.json, PNGs")
+    s.add_argument("--quick", action="store_true", help="every section at reduced size")
+    s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("robot-server", help="reference robot-side server (see docs/protocol.md)",
                        add_help=False)
