@@ -316,7 +316,17 @@ def _report_md(r: dict, quick: bool, figures: list[str]) -> str:
             row.append(f" {ours(nv)} / {ours(rv)} ({_fmt_mm(PAPER_TABLE_I['naive'][(px, py)])}"
                        f" / {_fmt_mm(PAPER_TABLE_I['robust'][(px, py)])}) |")
         L.append("".join(row))
-    L += ["", "Paper: naive 1.6-4.6 mm in six cells, robust negligible in eight.", ""]
+    n_naive = sum(1 for x in c["cells"] if x["planner"] == "naive" and x["max_slip_mm"] >= 0.1)
+    n_rob = sum(1 for x in c["cells"] if x["planner"] == "robust" and x["max_slip_mm"] < 0.1)
+    n_cells = len(c["cells"]) // 2
+    L += ["", f"Paper: naive 1.6-4.6 mm in six of nine cells, robust negligible in eight. Ours: "
+          f"naive slips in {n_naive} of {n_cells} cells, robust negligible in {n_rob} of "
+          f"{n_cells}. What differs: our naive plan also slips where the paper saw none (paper "
+          "x = +2 mm) and by more; the greedy naive direction lies on the nominal cone's edge, so "
+          "in simulation even small model errors (and the 1 deg discretisation, whose cone edge "
+          "moves by 0.3-0.4 deg between waypoints) leave the cone. The paper's one robust slip "
+          "(1.7 mm at x -2, y -2) it attributes to the contact leaving the planned range; our "
+          "simulated contact location is exact, so that effect is absent.", ""]
     e = r["edge_pivot"]
     L += ["## 4. Edge pivot, S3 (paper Sec. V-B, Fig. 9)", "",
           f"Our uncertainty box: {e['box']} (the paper does not give its box). "
@@ -324,7 +334,13 @@ def _report_md(r: dict, quick: bool, figures: list[str]) -> str:
           "inside the box.", "",
           "| planner | ours | paper |", "|---|---|---|",
           f"| robust | {e['success']['robust']}/{e['n_trials']} | 10/10 |",
-          f"| naive | {e['success']['naive']}/{e['n_trials']} | 2/10 (marginal) |", ""]
+          f"| naive | {e['success']['naive']}/{e['n_trials']} | 2/10 (marginal) |", "",
+          "What differs: the paper does not give its uncertainty box, and a box wide enough to "
+          "make naive plans fail on the model (the Monte Carlo below) is narrow in simulation: "
+          "MuJoCo's corner contact tolerates directions slightly outside the model's cone (S3's "
+          "nominal cone is only about 0.2 deg wide), so naive plans survive more often than on "
+          "the real robot. Grasp uncertainty beyond +-0.5 mm along the peg leaves no robust "
+          "cone at all on S3 (measured), which bounds the box we can choose.", ""]
     m = r["monte_carlo"]
     L += ["## 5. Monte Carlo on the model", "",
           "Fraction of 1000 draws inside the uncertainty box for which every step's commanded "
