@@ -121,6 +121,10 @@ def _make_planner(args):
 
     if args.planner == "greedy":
         return GreedyPlanner()
+    if args.planner == "multimode":
+        from .multimode import MultiModePlanner
+
+        return MultiModePlanner()
     from .rrt import RRTPlanner
 
     return RRTPlanner(algorithm=args.planner, seed=args.seed, time_limit=args.time_limit,
@@ -362,7 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--tree", help="also write the search tree (JSON)")
     s.add_argument("--graph", help="also write the contact-mode graph (JSON or .graphml)")
     s.add_argument("--html", help="also write a self-contained meshcat page of plan and tree")
-    s.add_argument("--planner", choices=("rrt", "kpiece", "est", "greedy"), default="rrt")
+    s.add_argument("--planner", choices=("rrt", "kpiece", "est", "greedy", "multimode"),
+                   default="rrt", help="OMPL RRT (default; multi-mode when the task names an "
+                   "end mode), KPIECE1, EST, the paper's greedy planner, or greedy multi-mode")
     s.add_argument("--naive", action="store_true", help="plan with the nominal cone")
     s.add_argument("--robust-method", choices=("vertex", "box"), default="vertex")
     s.add_argument("--seed", type=int, default=0)

@@ -351,9 +351,12 @@ def _report_md(r: dict, quick: bool, figures: list[str]) -> str:
         by.setdefault(row["scenario"], {})[row["planner"]] = row["fraction"]
     for k, v in by.items():
         L.append(f"| {k} | {v['naive']:.3f} | {v['robust']:.3f} |")
-    L += ["", "The robust plans are built from the vertex rule, which can miss interior points "
-          "(MECHANICS section 7), and their directions sit on the robust cone's edge (greedy), so "
-          "a robust fraction below 1 is expected.", ""]
+    worst = min(v["robust"] for v in by.values())
+    L += ["", f"The robust plans keep every step in the true cone for at least {worst:.1%} of the "
+          "draws; the naive plans, whose least-slip directions sit on the nominal cone's edge, "
+          "leave it for most draws. The vertex rule can miss interior points (MECHANICS section "
+          "7: on S1 near 61 deg by up to ~1 deg), so a robust fraction below 1 would not be a "
+          "bug; uniform draws rarely hit those corners of the box.", ""]
     if figures:
         L += ["## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
     L += [f"Total wall time: {r['wall_time_s']:.0f} s.", ""]

@@ -299,14 +299,15 @@ def test_bursting_setpoints_ahead_of_time_is_rejected(server):
     raw = Raw(server.address[1])
     raw.hello(StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
     burst = b"".join(P.encode(P.setpoint(Setpoint(k, 0.004 * k, (0.0, 0.06))))
-                     for k in range(40))  # 0.16 s of trajectory sent at once
+                     for k in range(100))  # 0.4 s of trajectory sent at once
     raw.send(burst)
     err = raw.recv_until("error")
     assert err["code"] == "ahead_of_time"
     raw.close()
     time.sleep(0.05)
     log = read_log(server.log_path)
-    assert len(_applied(log)) < 20
+    # at most lead_tolerance_s (0.15 s) of trajectory, 0.004 s a setpoint, is applied first
+    assert len(_applied(log)) <= 0.15 / 0.004 + 1
     _assert_stopped_and_within_limits(log)
 
 

@@ -117,7 +117,7 @@ def test_state_vector_round_trip(s3):
     st = initial_state(s3)
     from rrt_inhand.rrt import state_to_x
 
-    back = x_to_state(state_to_x(st), st.mode)
+    back = x_to_state(state_to_x(st, s3, 0, 0.0), s3, [st.mode])
     assert back == st
 
 

@@ -215,7 +215,7 @@ class RobotServer:
     def __init__(self, backend: str = "kinematic", *, host: str = "127.0.0.1", port: int = 0,
                  limits: Limits | None = None, watchdog_s: float = 0.1,
                  idle_timeout_s: float = 2.0, heartbeat_s: float = 0.2,
-                 lead_tolerance_s: float = 0.05, log_path: str | Path | None = None) -> None:
+                 lead_tolerance_s: float = 0.15, log_path: str | Path | None = None) -> None:
         if backend not in ("kinematic", "sim"):
             raise ValueError(f"backend must be 'kinematic' or 'sim', got {backend!r}")
         if not _is_loopback(host):
