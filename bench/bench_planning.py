@@ -1,8 +1,9 @@
 """Benchmark: planner success rate and planning time over seeds, printed as a table.
 
 Run: ``python bench/bench_planning.py [--seeds 20] [--time-limit 10] [--planner rrt]``.
-Targets (issue 3): S1 and S2 robust 100 %, median <= 1 s; the goal-grasp variant >= 95 %,
-median <= 5 s. Time is wall-clock per solve, including the greedy reference that sets the slip
+Targets: S1 and S2 robust 100 %, median <= 1 s; the goal-grasp variant >= 95 %, median <= 5 s
+(issue 3); M1 and m2 (multi-mode) >= 95 %, median <= 5 s (issue 4). Time is wall-clock per solve,
+including the greedy reference that sets the slip
 budget.
 """
 
@@ -15,7 +16,8 @@ import time
 from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
 from rrt_inhand.rrt import RRTPlanner
 
-SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp")
+SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp", "m1-pivot-then-lean",
+             "m2-edge-pivot-onto-table")
 
 
 def main(argv=None) -> None:

@@ -9,7 +9,6 @@ bad input; :func:`rrt_inhand.cli.main` maps those to exit codes.
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import signal
 import sys
@@ -19,6 +18,7 @@ from pathlib import Path
 from contact_modes.geometry import point_in_polygon
 
 from .errors import PlanFormatError, RrtInhandError, ScenarioError
+from .plan import read_json_file
 
 FIGURE_KINDS = ("wrench", "motion", "robust", "plan")
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
@@ -112,16 +112,7 @@ def register_view(sub) -> None:
 def load_tree_json(path: str | Path) -> dict:
     """A search tree file as its JSON dict (validated when drawn); :class:`PlanFormatError`."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise PlanFormatError(f"{p}: no such tree file") from None
-    except (IsADirectoryError, UnicodeDecodeError) as exc:
-        raise PlanFormatError(f"{p}: not a readable tree file ({exc.__class__.__name__})") from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlanFormatError(f"{p}: not valid JSON ({exc})") from None
+    d = read_json_file(p, "tree")
     if not isinstance(d, dict):
         raise PlanFormatError(f"{p}: expected a JSON object (a search tree)")
     return d

@@ -315,17 +315,22 @@ def plan_from_dict(d: Any) -> Plan:
     return Plan(scn, d["robust"], tuple(segments), final, stats if isinstance(stats, dict) else {})
 
 
-def load_plan(path: str | Path) -> Plan:
-    """Read and validate a plan JSON file; raises :class:`PlanFormatError` with the key at fault."""
+def read_json_file(path: str | Path, what: str = "plan"):
+    """The JSON value in a file; :class:`PlanFormatError` naming the file when it is missing,
+    unreadable or not JSON (``what`` names the kind of file in the message)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise PlanFormatError(f"{p}: no such plan file") from None
+        raise PlanFormatError(f"{p}: no such {what} file") from None
     except (IsADirectoryError, UnicodeDecodeError) as exc:
-        raise PlanFormatError(f"{p}: not a readable plan file ({exc.__class__.__name__})") from None
+        raise PlanFormatError(f"{p}: not a readable {what} file ({exc.__class__.__name__})") from None
     try:
-        d = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as exc:
         raise PlanFormatError(f"{p}: not valid JSON ({exc})") from None
-    return plan_from_dict(d)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read and validate a plan JSON file; raises :class:`PlanFormatError` with the key at fault."""
+    return plan_from_dict(read_json_file(path, "plan"))

@@ -64,3 +64,18 @@ def test_unreachable_robot_is_a_fault(s1_plans):
 def test_bad_robot_spec_exit_2(s1_plans):
     r = run("execute", str(s1_plans["robust"]), "--robot", "ftp://x")
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_s2_robust_rrt_plan_keeps_both_contacts_in_sim(tmp_path):
+    # issue: the S2 robust plan executed by sim keeps both contacts (no separation over 1 mm)
+    # and ends within 3 deg of the goal
+    plan, rep = tmp_path / "s2.json", tmp_path / "r.json"
+    r = run("plan", "s2-two-point", "--out", str(plan), "--seed", "0", "--time-limit", "120")
+    assert r.returncode == 0, r.stderr
+    r = run("execute", str(plan), "--report", str(rep))
+    assert r.returncode == 0, r.stdout + r.stderr
+    report = json.loads(rep.read_text())
+    assert len(report["contacts"]) == 2
+    assert all(c["max_gap"] < 1e-3 for c in report["contacts"])
+    assert abs(report["angle_error"]) < 0.05  # rad, about 3 deg
+    assert abs(report["final_angle"] - 85 * 3.141592653589793 / 180) < 0.05

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ipaddress
 import json
 import math
 import select
@@ -56,13 +55,6 @@ _SIM_KEYS = ("true_grasp", "true_com", "true_mass", "true_friction", "timestep",
              "preload_force", "depth")
 
 
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 class _KinematicBackend:
@@ -218,7 +210,7 @@ class RobotServer:
                  lead_tolerance_s: float = 0.15, log_path: str | Path | None = None) -> None:
         if backend not in ("kinematic", "sim"):
             raise ValueError(f"backend must be 'kinematic' or 'sim', got {backend!r}")
-        if not _is_loopback(host):
+        if not P.is_loopback(host):
             raise ValueError(f"the reference server listens on loopback only, got {host!r}")
         for name, v in (("watchdog_s", watchdog_s), ("idle_timeout_s", idle_timeout_s),
                         ("heartbeat_s", heartbeat_s), ("lead_tolerance_s", lead_tolerance_s)):

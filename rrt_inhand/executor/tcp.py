@@ -9,7 +9,6 @@ a lost connection, or missing feedback) once the session has failed.
 from __future__ import annotations
 
 import contextlib
-import ipaddress
 import socket
 import threading
 import time
@@ -31,13 +30,6 @@ def parse_url(url: str) -> tuple[str, int]:
     return parts.hostname, parts.port
 
 
-def _loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 class RemoteError(RobotError):
@@ -64,7 +56,7 @@ class TcpDriver:
                  rate_hz: float = 250.0, sim: Mapping | None = None,
                  allow_remote: bool = False) -> None:
         self.host, self.port = parse_url(url)
-        if not allow_remote and not _loopback(self.host):
+        if not allow_remote and not P.is_loopback(self.host):
             raise ValueError(f"{url}: only loopback robots are allowed (allow_remote=True to "
                              "override)")
         self.connect_timeout = connect_timeout
