@@ -334,12 +334,6 @@ def cmd_reproduce(args) -> int:
     return EXIT_OK
 
 
-def cmd_robot_server(args) -> int:
-    from .executor import server
-
-    return server.main(args.rest)
-
-
 # ------------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -403,10 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quick", action="store_true", help="every section at reduced size")
     s.set_defaults(func=cmd_reproduce)
 
-    s = sub.add_parser("robot-server", help="reference robot-side server (see docs/protocol.md)",
-                       add_help=False)
-    s.add_argument("rest", nargs=argparse.REMAINDER)
-    s.set_defaults(func=cmd_robot_server)
+    # listed for --help; main() hands "robot-server ..." to rrt_inhand.executor.server.main
+    sub.add_parser("robot-server", help="reference robot-side server (docs/protocol.md); "
+                   "rrt-inhand robot-server --help for its options")
 
     for register in _EXTENSIONS:
         register(sub)
@@ -424,6 +417,12 @@ def _load_extensions() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["robot-server"]:
+        # the server parses its own options (argparse cannot pass "--backend ..." through)
+        from .executor import server
+
+        return server.main(argv[1:])
     _load_extensions()
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -79,3 +79,25 @@ def test_s2_robust_rrt_plan_keeps_both_contacts_in_sim(tmp_path):
     assert all(c["max_gap"] < 1e-3 for c in report["contacts"])
     assert abs(report["angle_error"]) < 0.05  # rad, about 3 deg
     assert abs(report["final_angle"] - 85 * 3.141592653589793 / 180) < 0.05
+
+
+def test_cli_robot_server_and_tcp_execute(s1_plans):
+    srv = subprocess.Popen([sys.executable, "-m", "rrt_inhand", "robot-server", "--backend",
+                            "kinematic", "--port", "0", "--once"], stdout=subprocess.PIPE,
+                           text=True)
+    try:
+        line = srv.stdout.readline()
+        assert line.startswith("listening on 127.0.0.1:")
+        port = int(line.split(":")[1].split()[0])
+        r = run("execute", str(s1_plans["robust"]), "--robot", f"tcp://127.0.0.1:{port}")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "setpoints" in r.stdout
+        assert srv.wait(timeout=30) == 0  # --once: the server exits after the session
+    finally:
+        srv.kill()
+        srv.wait(timeout=5)
+
+
+def test_cli_robot_server_bad_port_exit_2():
+    r = run("robot-server", "--port", "99999")
+    assert r.returncode == 2 and "port must be" in r.stderr and "Traceback" not in r.stderr

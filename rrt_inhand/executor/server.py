@@ -440,7 +440,7 @@ def _parser() -> argparse.ArgumentParser:
                     "(newline-delimited JSON over TCP, loopback only).")
     ap.add_argument("--backend", choices=("sim", "kinematic"), default="kinematic")
     ap.add_argument("--host", default="127.0.0.1", help="loopback address (default 127.0.0.1)")
-    ap.add_argument("--port", type=int, default=0, help="TCP port; 0 picks a free one")
+    ap.add_argument("--port", type=_port, default=0, help="TCP port; 0 picks a free one")
     ap.add_argument("--max-speed", type=float, default=Limits.max_speed, help="m/s")
     ap.add_argument("--max-accel", type=float, default=Limits.max_accel, help="m/s^2")
     ap.add_argument("--workspace", type=float, nargs=4, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
@@ -454,6 +454,16 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--log", default=None, help="JSON-lines event log")
     ap.add_argument("--once", action="store_true", help="serve one session, then exit")
     return ap
+
+
+def _port(text: str) -> int:
+    try:
+        p = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be 0-65535, got {p}")
+    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
