@@ -14,6 +14,7 @@ import statistics
 import time
 
 from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
+from rrt_inhand.multimode import MultiModePlanner
 from rrt_inhand.rrt import RRTPlanner
 
 SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp", "m1-pivot-then-lean",
@@ -33,7 +34,10 @@ def main(argv=None) -> None:
     for name in args.scenarios:
         scn = load_scenario(name)
         problem = PlanningProblem(scn)
-        greedy = GreedyPlanner().solve(problem).total_slip()
+        try:
+            greedy = GreedyPlanner().solve(problem).total_slip()
+        except NoPlanFound:  # multi-mode tasks: the greedy multi-mode planner is the reference
+            greedy = MultiModePlanner().solve(problem).plan.total_slip()
         times, ratios, margins, ok = [], [], [], 0
         for seed in range(args.seeds):
             t0 = time.perf_counter()

@@ -133,7 +133,7 @@ class RRTPlanner:
     each sampled direction towards the cone's least-slip edge; ``margin_fraction`` keeps
     directions that fraction of the cone's width (at most ``margin_cap`` rad) away from its
     edges; ``solutions``: stop after
-    this many solutions and keep the one with the largest least margin (default 3, 1 for
+    this many solutions and keep the one with the largest least margin (default 2, 1 for
     multi-mode searches, whose propagations cost more). In-hand slip is
     bounded by a budget (a state coordinate accumulates it): ``slip_factor`` (2) times the
     robust greedy plan's slip on the same task, or ``slip_budget`` (m) if given.
@@ -143,7 +143,7 @@ class RRTPlanner:
     seed: int = 0
     time_limit: float = 10.0
     max_iterations: int | None = None
-    slip_weight: float = 0.7
+    slip_weight: float = 0.85
     slip_power: float = 8.0
     margin_fraction: float = 0.1
     margin_cap: float = math.radians(0.25)
@@ -299,7 +299,7 @@ class RRTPlanner:
                                  max_step=problem.step, max_increments=self.max_increments,
                                  time_limit=self.time_limit, max_iterations=self.max_iterations,
                                  preferred_weight=weight, preferred_power=self.slip_power,
-                                 solutions=self.solutions or (1 if multi else 3),
+                                 solutions=self.solutions or (1 if multi else 2),
                                  goal_bias=self.goal_bias)
         if progress is not None:
             progress(0, 1)
