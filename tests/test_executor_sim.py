@@ -55,6 +55,7 @@ def test_pads_stick_inside_the_limit_surface_and_slip_outside(direction):
     110% the object slips (gravity off, no environment, palm held)."""
     sc = s1()
     sc["surfaces"] = []
+    sc["mode"]["contacts"] = []  # no environment: the mode names no contacts
     start = StartPose(math.radians(70.0), (0.06, 0.01), (0.0, 0.1))
     moved = {}
     for scale in (0.9, 1.1):
@@ -119,6 +120,9 @@ def test_convex_mesh_objects_and_corners_build():
         "grasp": {"position": [0.05, 0.03], "friction": 0.4, "force": 20.0,
                   "patch_radius": 0.01, "fingers": 2},
         "corners": [{"name": "edge", "point": [0.05, 0.0], "friction": 0.3}],
+        "mode": {"rotation": "cw", "contacts": [{"corner": "edge", "face": 0, "along": 0.05,
+                                                 "slide": 0}]},
+        "task": {"start_angle_deg": 0.0, "goal_angle_deg": -30.0},
     }
     start = StartPose(0.0, (0.05, 0.03), (0.05, 0.03))
     xml = build_mjcf(sc, start)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contact_modes import Scenario
 from rrt_inhand.errors import PlanFormatError, ScenarioError
 
 __all__ = [
@@ -133,58 +134,26 @@ class ScenarioSpec:
 
     @classmethod
     def from_dict(cls, scenario: Mapping) -> ScenarioSpec:
-        """Validate the keys the executor reads; :class:`ScenarioError` names a bad key."""
+        """Validate the scenario dict with the project's one scenario validator
+        (:meth:`contact_modes.Scenario.from_dict`, :class:`ScenarioError` naming a bad key) and
+        keep what the executor reads."""
         if not isinstance(scenario, Mapping):
             raise ScenarioError("<scenario>", type(scenario).__name__, "a mapping (TOML table)")
-        obj = scenario.get("object")
-        if not isinstance(obj, Mapping):
-            raise ScenarioError("object", obj, "a table with vertices, mass, com")
-        raw = obj.get("vertices")
-        try:
-            verts = np.asarray([_vec2(v, "object.vertices") for v in raw], dtype=float)
-        except TypeError:
-            raise ScenarioError("object.vertices", raw, "a list of [x, y] pairs") from None
-        if verts.shape[0] < 3:
-            raise ScenarioError("object.vertices", raw, "at least 3 vertices")
-        x, y = verts[:, 0], verts[:, 1]
-        area2 = float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-        if area2 <= 0:
-            raise ScenarioError("object.vertices", raw, "a counter-clockwise polygon")
-        mass = _num(obj, "mass", "object.", positive=True)
-        com = _vec2(obj.get("com"), "object.com")
-        g = scenario.get("grasp")
-        if not isinstance(g, Mapping):
-            raise ScenarioError("grasp", g, "a table with position, friction, force")
-        pos = _vec2(g.get("position"), "grasp.position")
-        mu_g = _num(g, "friction", "grasp.", nonneg=True)
-        force = _num(g, "force", "grasp.", positive=True)
-        radius = _num(g, "patch_radius", "grasp.", default=0.01, positive=True)
-        fingers = g.get("fingers", 2)
-        if isinstance(fingers, bool) or not isinstance(fingers, int) or fingers not in (1, 2):
-            raise ScenarioError("grasp.fingers", fingers, "1 or 2")
-        kappa = _num(g, "kappa", "grasp.", default=0.6 * radius, positive=True)
-        surfaces = []
-        for i, s in enumerate(scenario.get("surfaces", []) or []):
-            key = f"surfaces[{i}]"
-            if not isinstance(s, Mapping) or not isinstance(s.get("name"), str):
-                raise ScenarioError(f"{key}.name", s, "a table with a string name")
-            n = _vec2(s.get("normal"), f"surfaces.{s['name']}.normal")
-            if abs(math.hypot(*n) - 1.0) > 1e-6:
-                raise ScenarioError(f"surfaces.{s['name']}.normal", list(n), "a unit vector")
-            surfaces.append(SurfaceSpec(
-                name=s["name"], point=_vec2(s.get("point"), f"surfaces.{s['name']}.point"),
-                normal=n, friction=_num(s, "friction", f"surfaces.{s['name']}.", nonneg=True)))
-        corners = []
-        for i, c in enumerate(scenario.get("corners", []) or []):
-            if not isinstance(c, Mapping) or not isinstance(c.get("name"), str):
-                raise ScenarioError(f"corners[{i}].name", c, "a table with a string name")
-            corners.append(CornerSpec(
-                name=c["name"], point=_vec2(c.get("point"), f"corners.{c['name']}.point"),
-                friction=_num(c, "friction", f"corners.{c['name']}.", nonneg=True)))
-        return cls(name=str(scenario.get("name", "")), vertices=verts, mass=mass, com=com,
-                   grasp_position=pos, grasp_friction=mu_g, grasp_force=force,
-                   patch_radius=radius, fingers=int(fingers), kappa=kappa,
-                   surfaces=tuple(surfaces), corners=tuple(corners))
+        return cls.from_scenario(Scenario.from_dict(dict(scenario)))
+
+    @classmethod
+    def from_scenario(cls, scn: Scenario) -> ScenarioSpec:
+        g = scn.grasp
+        if g.fingers not in (1, 2):
+            raise ScenarioError("grasp.fingers", g.fingers, "1 or 2 (a parallel jaw)")
+        return cls(name=scn.name, vertices=scn.object.vertices_array.astype(float),
+                   mass=scn.object.mass, com=scn.object.com, grasp_position=g.position,
+                   grasp_friction=g.friction, grasp_force=g.force, patch_radius=g.patch_radius,
+                   fingers=g.fingers, kappa=float(g.kappa),
+                   surfaces=tuple(SurfaceSpec(name=s.name, point=s.point, normal=s.normal,
+                                              friction=s.friction) for s in scn.surfaces),
+                   corners=tuple(CornerSpec(name=c.name, point=c.point, friction=c.friction)
+                                 for c in scn.corners))
 
 
 @dataclass(frozen=True)
