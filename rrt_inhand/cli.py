@@ -1,4 +1,4 @@
-"""The ``rrt-inhand`` command line.
+"""rrt-inhand: plan, view, export, simulate and execute robust in-hand pivoting with extrinsic contacts.
 
 Exit codes: 0 success, 2 bad input (scenario, plan file, arguments), 3 no plan found,
 4 robot fault, 5 contact mode broken during execution, 1 anything unexpected.
