@@ -127,7 +127,10 @@ def _make_planner(args):
         return MultiModePlanner()
     from .rrt import RRTPlanner
 
-    return RRTPlanner(algorithm=args.planner, seed=args.seed, time_limit=args.time_limit,
+    # box cones cost 0.1-0.2 s a query (vertex cones ~0.1 ms): give the search more time
+    limit = args.time_limit if args.time_limit is not None else (
+        60.0 if args.robust_method == "box" else 10.0)
+    return RRTPlanner(algorithm=args.planner, seed=args.seed, time_limit=limit,
                       max_iterations=args.iterations)
 
 
@@ -366,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--naive", action="store_true", help="plan with the nominal cone")
     s.add_argument("--robust-method", choices=("vertex", "box"), default="vertex")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--time-limit", type=float, default=10.0, help="seconds (default 10)")
+    s.add_argument("--time-limit", type=float, default=None,
+                   help="seconds (default 10, 60 with --robust-method box)")
     s.add_argument("--iterations", type=int, default=None, help="iteration limit")
     s.set_defaults(func=cmd_plan)
 
