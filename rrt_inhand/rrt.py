@@ -173,7 +173,8 @@ class RRTPlanner:
         index = {start.mode.key: 0}
         graph = ModeGraph(name=scn.name)
         graph.add_mode(start.mode)
-        budget = self._slip_budget(problem, mm if multi else None)
+        # a zero budget (a task the greedy plan does without slip) would collapse the bounds
+        budget = max(self._slip_budget(problem, mm if multi else None), 1e-4)
         x0 = state_to_x(start, scn, 0, 0.0)
         n = len(x0)
         verts = scn.object.vertices_array
