@@ -401,20 +401,26 @@ def box_robust_cone(scn: Scenario, angle: float, grasp, mode: ContactMode,
     hi_u = lo_u + (hi - lo)
     worst_lo, worst_hi = float(lo_u.max()), float(hi_u.min())
 
-    def edge(zz: np.ndarray, which: int) -> float:
-        a, b = _edges_at(scn, mode, angle, grasp, zz[None, :])
-        if np.isnan(a[0]):
-            return 10.0 if which == 0 else -10.0 + ref  # empty: worst possible
-        lo1 = ref + wrap_angle(float(a[0]) - ref)
-        return lo1 if which == 0 else lo1 + float(b[0] - a[0])
+    eps = 1e-4
+
+    def edge_and_grad(zz: np.ndarray, which: int, sign: float):
+        # the edge at zz and at d forward (backward at the upper bound) difference points, in
+        # one batched kernel call rather than d + 1 separate ones
+        steps = np.where(zz + eps <= 1.0, eps, -eps)
+        pts = np.vstack([zz, zz + np.diag(steps)])
+        a, b = _edges_at(scn, mode, angle, grasp, pts)
+        # an empty cone anywhere in the box is the worst case for both edges
+        lo1 = np.where(np.isnan(a), 10.0, ref + np.array([wrap_angle(x - ref) for x in a]))
+        val = lo1 if which == 0 else np.where(np.isnan(a), ref - 10.0, lo1 + (b - a))
+        f = sign * val
+        return float(f[0]), (f[1:] - f[0]) / steps
 
     bounds = [(-1.0, 1.0)] * d
     for which, order in ((0, np.argsort(-lo_u)), (1, np.argsort(hi_u))):
+        sign = -1.0 if which == 0 else 1.0  # maximise the lower edge, minimise the upper
         for idx in order[:refine]:
-            sign = -1.0 if which == 0 else 1.0
-            r = optimize.minimize(lambda zz, w=which, s=sign: s * edge(zz, w), z[idx],
-                                  method="L-BFGS-B", bounds=bounds,
-                                  options={"maxiter": 40, "eps": 1e-4})
+            r = optimize.minimize(edge_and_grad, z[idx], args=(which, sign), jac=True,
+                                  method="L-BFGS-B", bounds=bounds, options={"maxiter": 40})
             val = sign * float(r.fun)
             if which == 0:
                 worst_lo = max(worst_lo, val)
@@ -477,15 +483,16 @@ def check_robust_cone(scn: Scenario, angle: float, grasp=None, mode=None, n_samp
 # linear-cone baseline (Chavan-Dafle et al.; paper Fig. 6)
 # ------------------------------------------------------------------------------------------
 
-def _loads_nominal(scn: Scenario, angle: float, grasp, mode: ContactMode):
+def nominal_loads(scn: Scenario, angle: float, grasp, mode: ContactMode):
+    """Rows G, w1, w2, e (MECHANICS 3-4) of the nominal model at a state:
+    ``(status, L (4, 3), tau (3,), encoded mode, nominal parameters)``."""
     orc = nominal_oracle(scn, mode)
     e, p = orc.enc, orc.params
     L = np.empty((4, 3))
-    st = K.loads(float(angle), float(grasp[0]) + p.grasp_off[0, 0],
-                 float(grasp[1]) + p.grasp_off[0, 1], e.omega, e.kind, e.ctype, e.cidx, e.eidx,
-                 e.along, e.slide, e.snormal, p.com[0], p.mass[0], p.verts[0], p.surf_mu[0],
-                 p.corner_mu[0], L)
-    return st, L, p.tau[0], e
+    st = K.loads(float(angle), float(grasp[0]), float(grasp[1]), e.omega, e.kind, e.ctype,
+                 e.cidx, e.eidx, e.along, e.slide, e.snormal, p.com[0], p.mass[0], p.verts[0],
+                 p.surf_mu[0], p.corner_mu[0], L)
+    return st, L, p.tau[0], e, p
 
 
 def _wedge(a: np.ndarray, b: np.ndarray) -> Cone | None:
@@ -505,7 +512,7 @@ def linear_motion_cone(scenario: Scenario, angle: float, grasp=None, mode=None) 
     (MECHANICS section 5); only defined for the two-ray modes.
     """
     g, m = _args(scenario, grasp, mode)
-    st, L, tau, enc = _loads_nominal(scenario, angle, g, m)
+    st, L, tau, enc, _ = nominal_loads(scenario, angle, g, m)
     if st != K.OK or enc.kind == K.KIND_SLIDE1:
         return None
     arc = np.empty(10)

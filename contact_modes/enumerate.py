@@ -28,7 +28,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernel as K
-from .cones import STATUS_TEXT, Cone, ConeResult, box_robust_cone, intersect_arcs, vertex_oracle
+from .cones import (
+    STATUS_TEXT,
+    Cone,
+    ConeResult,
+    box_robust_cone,
+    intersect_arcs,
+    nominal_loads,
+    vertex_oracle,
+)
 from .cones import nominal_oracle as _nominal_oracle
 from .errors import ModeError
 from .geometry import Vec2, rot
@@ -143,16 +151,6 @@ def _point_velocity(twist: np.ndarray, r: np.ndarray) -> np.ndarray:
 def _broken(active: list[Contact], mode: ContactMode) -> list[Contact]:
     keys = {c.key for c in mode.contacts}
     return [c for c in active if c.key not in keys]
-
-
-def _loads(scn: Scenario, angle: float, grasp: Vec2, mode: ContactMode):
-    orc = _nominal_oracle(scn, mode)
-    e, p = orc.enc, orc.params
-    L = np.empty((4, 3))
-    st = K.loads(float(angle), float(grasp[0]), float(grasp[1]), e.omega, e.kind, e.ctype,
-                 e.cidx, e.eidx, e.along, e.slide, e.snormal, p.com[0], p.mass[0], p.verts[0],
-                 p.surf_mu[0], p.corner_mu[0], L)
-    return st, L, e
 
 
 @dataclass(frozen=True)
@@ -270,7 +268,7 @@ def mode_cone(scn: Scenario, state_or_config, mode: ContactMode, tol: float = 1e
     angle, grasp, _ = config
     which = _robust_which(robust)
     try:
-        st, L, enc = _loads(scn, angle, grasp, mode)
+        st, L, _, enc, _ = nominal_loads(scn, angle, grasp, mode)
     except ModeError as exc:
         return ConeResult(None, str(exc))
     if st != K.OK:

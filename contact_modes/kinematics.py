@@ -13,7 +13,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import _kernel as K
-from .cones import nominal_oracle, wrap_angle
+from .cones import nominal_loads, wrap_angle
 from .errors import ModeError, ScenarioError
 from .geometry import Vec2, rot
 from .modes import ContactMode, CornerContact, VertexContact
@@ -46,20 +46,6 @@ class Decomposition:
         return float(np.hypot(self.v_h[0], self.v_h[1]))
 
 
-def _nominal(scn: Scenario, mode: ContactMode):
-    orc = nominal_oracle(scn, mode)
-    return orc.enc, orc.params
-
-
-def _loads(scn: Scenario, angle: float, grasp: Vec2, mode: ContactMode):
-    e, p = _nominal(scn, mode)
-    L = np.empty((4, 3))
-    st = K.loads(float(angle), float(grasp[0]), float(grasp[1]), e.omega, e.kind, e.ctype,
-                 e.cidx, e.eidx, e.along, e.slide, e.snormal, p.com[0], p.mass[0], p.verts[0],
-                 p.surf_mu[0], p.corner_mu[0], L)
-    return st, L, p.tau[0], e
-
-
 def _decomp_from_t(theta: float, L: np.ndarray, tau: np.ndarray, t: np.ndarray) -> Decomposition:
     W = L[0] + t[0] * L[1] + t[1] * L[2]
     e = L[3]
@@ -74,7 +60,7 @@ class ArcSolver:
 
     def __init__(self, scn: Scenario, angle: float, grasp: Vec2, mode: ContactMode) -> None:
         self.mode = mode
-        st, L, tau, enc = _loads(scn, angle, grasp, mode)
+        st, L, tau, enc, params = nominal_loads(scn, angle, grasp, mode)
         self.status = st
         self.L, self.tau, self.kind = L, tau, enc.kind
         self.pieces = np.empty((0, 2))
@@ -88,11 +74,9 @@ class ArcSolver:
                 self.status = K.CANNOT_HOLD
                 return
             self.s_star = (-b1 + math.sqrt(b1 * b1 - q11 * cc)) / q11
-            rx, ry, nx, ny, mu = K.contact_geometry(
+            _, _, nx, ny, _ = K.contact_geometry(
                 0, float(angle), float(grasp[0]), float(grasp[1]), enc.ctype, enc.cidx, enc.eidx,
-                enc.along, enc.snormal, scn.object.vertices_array, np.array(
-                    [s.friction for s in scn.surfaces] or [0.0]),
-                np.array([c.friction for c in scn.corners] or [0.0]))
+                enc.along, enc.snormal, params.verts[0], params.surf_mu[0], params.corner_mu[0])
             self.slide_dir = enc.slide[0] * np.array([ny, -nx])
             return
         self.arc = np.empty(10)

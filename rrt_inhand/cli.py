@@ -289,7 +289,7 @@ def cmd_execute(args) -> int:
             atomic_write(args.report, rep.to_json() + "\n")
         raise
     finally:
-        driver.close() if hasattr(driver, "close") else None
+        driver.close()
     if tty:
         print(file=sys.stderr)
     if args.report:

@@ -4,7 +4,7 @@ by any :class:`Planner`)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -33,7 +33,6 @@ class PlanningProblem:
     step: float = MAX_STEP
     integrator: str = "rk2"
     penetration_tol: float = 1e-4
-    _cache: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.robust is None:
