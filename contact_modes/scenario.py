@@ -225,11 +225,7 @@ class Scenario:
             goal_grasp_tolerance=_num("task.goal_grasp_tolerance",
                                       t.get("goal_grasp_tolerance", 0.002)),
             anchor=t.get("anchor"),
-            goal_contacts=(ContactMode.from_dict(
-                {"rotation": d["mode"].get("rotation", "cw"), **t["goal_contacts"]}
-                if isinstance(t["goal_contacts"], dict)
-                else {"rotation": d["mode"].get("rotation", "cw"), "contacts": t["goal_contacts"]},
-                "task.goal_contacts") if "goal_contacts" in t else None),
+            goal_contacts=_goal_mode(t.get("goal_contacts"), mode),
             grasp_region=t.get("grasp_region"),
         )
         unc = d.get("uncertainty", {}) or {}
@@ -283,6 +279,17 @@ def gravity_load_ratio(scn: Scenario, angle: float, grasp: Vec2) -> float:
     w = scn.object.mass * GRAVITY
     G = np.array([0.0, -w, -w * r[0]])
     return float(np.sum(G * G / scn.grasp.tau()))
+
+
+def _goal_mode(raw, start: ContactMode) -> ContactMode | None:
+    """``task.goal_contacts``: a table like ``[mode]`` (rotation defaults to the start mode's)
+    or just the list of contacts."""
+    if raw is None:
+        return None
+    d = {"contacts": raw} if isinstance(raw, list) else raw
+    if not isinstance(d, dict):
+        raise ScenarioError("task.goal_contacts", raw, "a table like [mode] or a contact list")
+    return ContactMode.from_dict({"rotation": start.rotation, **d}, "task.goal_contacts")
 
 
 def _table(d: dict, key: str) -> dict:

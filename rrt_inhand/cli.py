@@ -127,7 +127,7 @@ def _make_planner(args):
         return MultiModePlanner()
     from .rrt import RRTPlanner
 
-    # box cones cost 0.1-0.2 s a query (vertex cones ~0.1 ms): give the search more time
+    # box cones cost ~17 ms a query on S1 (vertex cones ~0.05 ms): give the search more time
     limit = args.time_limit if args.time_limit is not None else (
         60.0 if args.robust_method == "box" else 10.0)
     return RRTPlanner(algorithm=args.planner, seed=args.seed, time_limit=limit,
