@@ -2,7 +2,7 @@
 
 Run: ``python bench/bench_executor.py [--seconds S] [--rate HZ]``. Prints a table; no
 assertions. Streams a straight line to the reference server (kinematic backend, in a
-subprocess) through :class:`~rrt_inhand.executor.tcp.TcpDriver`, paced like ``execute``;
+subprocess) through :class:`~rrt_inhand.execution.tcp.TcpDriver`, paced like ``execute``;
 then executes the robust greedy S1 plan on the MuJoCo driver at two time steps and over TCP
 on the sim backend.
 """
@@ -21,18 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
-import rrt_inhand.executor as ex
+import rrt_inhand.execution as ex
 from rrt_inhand import GreedyPlanner, PlanningProblem, load_scenario
-from rrt_inhand.executor import Setpoint, StartPose, execute, time_parameterise
-from rrt_inhand.executor.execute import wait_until
-from rrt_inhand.executor.tcp import TcpDriver
+from rrt_inhand.execution import Setpoint, StartPose, execute, time_parameterise
+from rrt_inhand.execution.execute import wait_until
+from rrt_inhand.execution.tcp import TcpDriver
 
 
 def _server(backend: str, log: Path) -> tuple[subprocess.Popen, int]:
     env = dict(os.environ)
     root = str(Path(ex.__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    proc = subprocess.Popen([sys.executable, "-m", "rrt_inhand.executor.server", "--backend",
+    proc = subprocess.Popen([sys.executable, "-m", "rrt_inhand.execution.server", "--backend",
                              backend, "--port", "0", "--log", str(log)],
                             stdout=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()

@@ -14,8 +14,8 @@ import statistics
 import time
 
 from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
-from rrt_inhand.multimode import MultiModePlanner
-from rrt_inhand.rrt import RRTPlanner
+from rrt_inhand.planning.multimode import MultiModePlanner
+from rrt_inhand.planning.rrt import RRTPlanner
 
 SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp", "m1-pivot-then-lean",
              "m2-edge-pivot-onto-table")

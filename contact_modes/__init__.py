@@ -23,7 +23,7 @@ from .cones import (
     vertex_oracle,
     wrap_angle,
 )
-from .errors import ModeError, RrtInhandError, ScenarioError
+from .errors import ContactModesError, ModeError, ModelError
 from .geometry import Corner, GraspModel, ObjectModel, Surface, rot
 from .modes import ContactMode, CornerContact, VertexContact
 from .scenario import Scenario, Task, gravity_load_ratio
@@ -39,9 +39,9 @@ __all__ = [
     "ModeError",
     "ObjectModel",
     "RobustCheck",
-    "RrtInhandError",
+    "ContactModesError",
     "Scenario",
-    "ScenarioError",
+    "ModelError",
     "Surface",
     "Task",
     "VertexContact",

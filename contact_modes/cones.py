@@ -19,7 +19,7 @@ import numpy as np
 from scipy import optimize
 
 from . import _kernel as K
-from .errors import ModeError, ScenarioError
+from .errors import ModeError, ModelError
 from .geometry import Vec2
 from .modes import ContactMode, VertexContact
 from .scenario import Scenario
@@ -540,7 +540,7 @@ __all__ = [
     "ConeOracle",
     "ConeResult",
     "RobustCheck",
-    "ScenarioError",
+    "ModelError",
     "box_robust_cone",
     "check_robust_cone",
     "intersect_arcs",

@@ -1,17 +1,21 @@
-"""The project's one error hierarchy (root lives in the mechanics layer so every layer can use it)."""
+"""Errors of the mechanics layer (root :class:`ContactModesError`).
+
+The application (:mod:`rrt_inhand`) has its own hierarchy; its scenario validator turns a
+:class:`ModelError` into its ``ScenarioError`` naming the same key.
+"""
 
 from __future__ import annotations
 
 
-class RrtInhandError(Exception):
-    """Base of every error rrt-inhand raises on purpose."""
+class ContactModesError(Exception):
+    """Base of every error :mod:`contact_modes` raises on purpose."""
 
 
-class ScenarioError(RrtInhandError):
-    """A scenario value or file is malformed.
+class ModelError(ContactModesError, ValueError):
+    """A model value (object, grasp, environment, mode, task, uncertainty) is invalid.
 
-    ``key`` names the offending key (dotted, as in the TOML file), ``value`` is what was found
-    and ``expected`` says what was expected; ``str(err)`` is one line naming all three.
+    ``key`` names the offending value (dotted, as in a scenario file), ``value`` is what was
+    found and ``expected`` says what was expected; ``str(err)`` is one line naming all three.
     """
 
     def __init__(self, key: str, value: object, expected: str) -> None:
@@ -21,5 +25,5 @@ class ScenarioError(RrtInhandError):
         super().__init__(f"{key}: got {value!r}, expected {expected}")
 
 
-class ModeError(RrtInhandError):
+class ModeError(ContactModesError):
     """A contact mode is not supported by the mechanics or contradicts the geometry."""

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import ModelError
 
 GRAVITY = 9.81  # m/s^2
 
@@ -33,9 +33,9 @@ def _vec2(key: str, value: object) -> Vec2:
     try:
         x, y = (float(v) for v in value)  # type: ignore[union-attr]
     except (TypeError, ValueError):
-        raise ScenarioError(key, value, "a pair of numbers [x, y]") from None
+        raise ModelError(key, value, "a pair of numbers [x, y]") from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise ScenarioError(key, value, "finite numbers")
+        raise ModelError(key, value, "finite numbers")
     return (x, y)
 
 
@@ -43,9 +43,9 @@ def _positive(key: str, value: object, *, allow_zero: bool = False) -> float:
     try:
         v = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise ScenarioError(key, value, "a number") from None
+        raise ModelError(key, value, "a number") from None
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ScenarioError(key, value, "a non-negative number" if allow_zero else "a positive number")
+        raise ModelError(key, value, "a non-negative number" if allow_zero else "a positive number")
     return v
 
 
@@ -117,20 +117,20 @@ class ObjectModel:
         try:
             verts = tuple(_vec2(f"object.vertices.{i}", v) for i, v in enumerate(self.vertices))
         except TypeError:
-            raise ScenarioError("object.vertices", self.vertices, "a list of [x, y] pairs") from None
+            raise ModelError("object.vertices", self.vertices, "a list of [x, y] pairs") from None
         if len(verts) < 3:
-            raise ScenarioError("object.vertices", self.vertices, "at least 3 vertices")
+            raise ModelError("object.vertices", self.vertices, "at least 3 vertices")
         object.__setattr__(self, "vertices", verts)
         arr = np.array(verts)
         if not is_simple_polygon(arr):
-            raise ScenarioError("object.vertices", self.vertices, "a simple (non-self-intersecting) polygon")
+            raise ModelError("object.vertices", self.vertices, "a simple (non-self-intersecting) polygon")
         if polygon_area(arr) <= 0:
-            raise ScenarioError("object.vertices", self.vertices, "a counter-clockwise polygon")
+            raise ModelError("object.vertices", self.vertices, "a counter-clockwise polygon")
         object.__setattr__(self, "mass", _positive("object.mass", self.mass))
         com = _vec2("object.com", self.com)
         object.__setattr__(self, "com", com)
         if not point_in_polygon(np.array(com), arr, tol=1e-9):
-            raise ScenarioError("object.com", self.com, "a point inside the object polygon")
+            raise ModelError("object.com", self.com, "a point inside the object polygon")
 
     @property
     def vertices_array(self) -> np.ndarray:
@@ -161,11 +161,11 @@ class Surface:
     def __post_init__(self) -> None:
         key = f"surfaces.{self.name}"
         if not isinstance(self.name, str) or not self.name:
-            raise ScenarioError("surfaces.name", self.name, "a non-empty string")
+            raise ModelError("surfaces.name", self.name, "a non-empty string")
         object.__setattr__(self, "point", _vec2(f"{key}.point", self.point))
         n = _vec2(f"{key}.normal", self.normal)
         if abs(math.hypot(*n) - 1.0) > 1e-6:
-            raise ScenarioError(f"{key}.normal", self.normal, "a unit vector")
+            raise ModelError(f"{key}.normal", self.normal, "a unit vector")
         object.__setattr__(self, "normal", n)
         object.__setattr__(
             self, "friction", _positive(f"{key}.friction", self.friction, allow_zero=True)
@@ -186,7 +186,7 @@ class Corner:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ScenarioError("corners.name", self.name, "a non-empty string")
+            raise ModelError("corners.name", self.name, "a non-empty string")
         key = f"corners.{self.name}"
         object.__setattr__(self, "point", _vec2(f"{key}.point", self.point))
         object.__setattr__(
@@ -216,11 +216,16 @@ class GraspModel:
         object.__setattr__(self, "force", _positive("grasp.force", self.force))
         object.__setattr__(self, "patch_radius", _positive("grasp.patch_radius", self.patch_radius))
         if not isinstance(self.fingers, int) or isinstance(self.fingers, bool) or self.fingers < 1:
-            raise ScenarioError("grasp.fingers", self.fingers, "a positive integer")
+            raise ModelError("grasp.fingers", self.fingers, "a positive integer")
         if self.kappa is None:
             object.__setattr__(self, "kappa", 0.6 * self.patch_radius)
         else:
             object.__setattr__(self, "kappa", _positive("grasp.kappa", self.kappa))
+
+    @property
+    def limit_force(self) -> float:
+        """``F = fingers mu_g N_g`` (N): the largest force the grasp transmits."""
+        return self.fingers * self.friction * self.force
 
     def tau(self, friction: float | None = None) -> np.ndarray:
         """Limit-surface semi-axes squared ``[F^2, F^2, (kappa F)^2]``, ``F = fingers mu_g N_g``."""

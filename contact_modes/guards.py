@@ -176,7 +176,7 @@ def _zero_step(state: State, theta: float) -> Step:
     return Step(state, float(theta), np.zeros(2), 0.0, state)
 
 
-def step_to_guard(scn, state: State, theta: float, h: float, method: str = "rk2",
+def step_to_guard(scn, state: State, theta: float, h: float, method: str = "rk2",  # noqa: C901 - to split
                   grid: int = 4, xtol: float = 1e-12, gap_tol: float = 1e-12,
                   project: bool = True) -> tuple[Step, Guard | None]:
     """Step like :func:`~contact_modes.kinematics.step` (rotation ``h`` rad, gripper direction

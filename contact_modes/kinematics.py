@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _kernel as K
 from .cones import nominal_loads, wrap_angle
-from .errors import ModeError, ScenarioError
+from .errors import ModeError, ModelError
 from .geometry import Vec2, rot
 from .modes import ContactMode, CornerContact, VertexContact
 from .scenario import Scenario
@@ -433,7 +433,7 @@ def penetration(scn: Scenario, state: State, tol: float = 1e-4) -> list[tuple[in
 __all__ = [
     "ArcSolver",
     "Decomposition",
-    "ScenarioError",
+    "ModelError",
     "State",
     "Step",
     "contact_point_obj",

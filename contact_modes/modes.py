@@ -9,14 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ScenarioError
+from .errors import ModelError
 
 ROTATIONS = {"cw": -1, "ccw": +1}
 
 
 def _slide(key: str, value: object) -> int:
     if isinstance(value, bool) or value not in (-1, 0, 1):
-        raise ScenarioError(key, value, "-1, 0 or +1")
+        raise ModelError(key, value, "-1, 0 or +1")
     return int(value)  # type: ignore[arg-type]
 
 
@@ -30,9 +30,9 @@ class VertexContact:
 
     def __post_init__(self) -> None:
         if isinstance(self.vertex, bool) or not isinstance(self.vertex, int) or self.vertex < 0:
-            raise ScenarioError("mode.contacts.vertex", self.vertex, "a vertex index >= 0")
+            raise ModelError("mode.contacts.vertex", self.vertex, "a vertex index >= 0")
         if not isinstance(self.surface, str):
-            raise ScenarioError("mode.contacts.surface", self.surface, "a surface name")
+            raise ModelError("mode.contacts.surface", self.surface, "a surface name")
         object.__setattr__(self, "slide", _slide("mode.contacts.slide", self.slide))
 
     @property
@@ -62,13 +62,13 @@ class CornerContact:
 
     def __post_init__(self) -> None:
         if not isinstance(self.corner, str):
-            raise ScenarioError("mode.contacts.corner", self.corner, "a corner name")
+            raise ModelError("mode.contacts.corner", self.corner, "a corner name")
         if isinstance(self.face, bool) or not isinstance(self.face, int) or self.face < 0:
-            raise ScenarioError("mode.contacts.face", self.face, "a face index >= 0")
+            raise ModelError("mode.contacts.face", self.face, "a face index >= 0")
         try:
             object.__setattr__(self, "along", float(self.along))
         except (TypeError, ValueError):
-            raise ScenarioError("mode.contacts.along", self.along, "a distance in m") from None
+            raise ModelError("mode.contacts.along", self.along, "a distance in m") from None
         object.__setattr__(self, "slide", _slide("mode.contacts.slide", self.slide))
 
     @property
@@ -95,13 +95,13 @@ class ContactMode:
 
     def __post_init__(self) -> None:
         if self.rotation not in ROTATIONS:
-            raise ScenarioError("mode.rotation", self.rotation, '"cw" or "ccw"')
+            raise ModelError("mode.rotation", self.rotation, '"cw" or "ccw"')
         contacts = tuple(self.contacts)
         for c in contacts:
             if not isinstance(c, (VertexContact, CornerContact)):
-                raise ScenarioError("mode.contacts", c, "vertex or corner contacts")
+                raise ModelError("mode.contacts", c, "vertex or corner contacts")
         if len({c.key for c in contacts}) != len(contacts):
-            raise ScenarioError("mode.contacts", self.contacts, "each contact listed once")
+            raise ModelError("mode.contacts", self.contacts, "each contact listed once")
         object.__setattr__(self, "contacts", contacts)
 
     @property
@@ -125,28 +125,28 @@ class ContactMode:
     def from_dict(d: dict, key: str = "mode") -> ContactMode:
         """Build a mode from its TOML/JSON form (``{"rotation": ..., "contacts": [...]}``)."""
         if not isinstance(d, dict):
-            raise ScenarioError(key, d, "a table with rotation and contacts")
+            raise ModelError(key, d, "a table with rotation and contacts")
         if "rotation" not in d:
-            raise ScenarioError(f"{key}.rotation", None, '"cw" or "ccw" (missing key)')
+            raise ModelError(f"{key}.rotation", None, '"cw" or "ccw" (missing key)')
         raw = d.get("contacts", [])
         if not isinstance(raw, list):
-            raise ScenarioError(f"{key}.contacts", raw, "a list of contacts")
+            raise ModelError(f"{key}.contacts", raw, "a list of contacts")
         contacts: list[Contact] = []
         for i, c in enumerate(raw):
             ck = f"{key}.contacts.{i}"
             if not isinstance(c, dict):
-                raise ScenarioError(ck, c, "a table")
+                raise ModelError(ck, c, "a table")
             if "vertex" in c:
                 unknown = set(c) - {"vertex", "surface", "slide"}
                 if unknown or "surface" not in c:
-                    raise ScenarioError(ck, c, "{vertex, surface, slide}")
+                    raise ModelError(ck, c, "{vertex, surface, slide}")
                 contacts.append(VertexContact(c["vertex"], c["surface"], c.get("slide", 0)))
             elif "corner" in c:
                 unknown = set(c) - {"corner", "face", "along", "slide"}
                 if unknown or "face" not in c or "along" not in c:
-                    raise ScenarioError(ck, c, "{corner, face, along, slide}")
+                    raise ModelError(ck, c, "{corner, face, along, slide}")
                 contacts.append(CornerContact(c["corner"], c["face"], c["along"], c.get("slide", 0)))
             else:
-                raise ScenarioError(ck, c, "a vertex contact {vertex, surface, slide} or "
+                raise ModelError(ck, c, "a vertex contact {vertex, surface, slide} or "
                                     "a corner contact {corner, face, along, slide}")
         return ContactMode(d["rotation"], tuple(contacts))

@@ -1,23 +1,20 @@
 """The scenario value: object, grasp, environment, starting mode, task and uncertainty box.
 
-This module builds and validates the value from the TOML-shaped dict of INTERFACES.md; reading
-files is the job of :func:`rrt_inhand.load_scenario`.
+The value checks its own invariants (names unique, modes referring to existing vertices, faces,
+surfaces and corners, uncertainty keys); reading and validating files is the application's job
+(``rrt_inhand.formats.scenario``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import ModelError
 from .geometry import GRAVITY, Corner, GraspModel, ObjectModel, Surface, Vec2, _vec2, rot
 from .modes import ContactMode, CornerContact, VertexContact
-
-_TOP_KEYS = {"name", "description", "object", "grasp", "surfaces", "corners", "mode", "task",
-             "uncertainty"}
 
 
 @dataclass(frozen=True)
@@ -37,12 +34,12 @@ class Task:
         for k in ("start_angle", "goal_angle", "goal_angle_tolerance", "goal_grasp_tolerance"):
             v = getattr(self, k)
             if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ScenarioError(f"task.{k}", v, "a finite number")
+                raise ModelError(f"task.{k}", v, "a finite number")
         if self.goal_angle_tolerance <= 0:
-            raise ScenarioError("task.goal_angle_tolerance_deg", self.goal_angle_tolerance,
+            raise ModelError("task.goal_angle_tolerance_deg", self.goal_angle_tolerance,
                                 "a positive angle")
         if self.goal_grasp_tolerance <= 0:
-            raise ScenarioError("task.goal_grasp_tolerance", self.goal_grasp_tolerance,
+            raise ModelError("task.goal_grasp_tolerance", self.goal_grasp_tolerance,
                                 "a positive distance in m")
         if self.goal_grasp is not None:
             object.__setattr__(self, "goal_grasp", _vec2("task.goal_grasp", self.goal_grasp))
@@ -52,12 +49,12 @@ class Task:
             try:
                 lo, hi = self.grasp_region
             except (TypeError, ValueError):
-                raise ScenarioError("task.grasp_region", self.grasp_region,
+                raise ModelError("task.grasp_region", self.grasp_region,
                                     "[[xmin, ymin], [xmax, ymax]]") from None
             lo = _vec2("task.grasp_region", lo)
             hi = _vec2("task.grasp_region", hi)
             if not (lo[0] < hi[0] and lo[1] < hi[1]):
-                raise ScenarioError("task.grasp_region", self.grasp_region,
+                raise ModelError("task.grasp_region", self.grasp_region,
                                     "xmin < xmax and ymin < ymax")
             object.__setattr__(self, "grasp_region", (lo, hi))
 
@@ -72,16 +69,16 @@ def _uncertainty_shape(key: str, n_vertices: int, surfaces: set[str], corners: s
     if len(parts) == 3 and parts[:2] == ["object", "vertices"]:
         if parts[2].isdigit() and int(parts[2]) < n_vertices:
             return 2
-        raise ScenarioError(f"uncertainty.{key}", parts[2], f"a vertex index < {n_vertices}")
+        raise ModelError(f"uncertainty.{key}", parts[2], f"a vertex index < {n_vertices}")
     if len(parts) == 3 and parts[0] == "surfaces" and parts[2] == "friction":
         if parts[1] in surfaces:
             return 1
-        raise ScenarioError(f"uncertainty.{key}", parts[1], f"a surface name in {sorted(surfaces)}")
+        raise ModelError(f"uncertainty.{key}", parts[1], f"a surface name in {sorted(surfaces)}")
     if len(parts) == 3 and parts[0] == "corners" and parts[2] == "friction":
         if parts[1] in corners:
             return 1
-        raise ScenarioError(f"uncertainty.{key}", parts[1], f"a corner name in {sorted(corners)}")
-    raise ScenarioError(
+        raise ModelError(f"uncertainty.{key}", parts[1], f"a corner name in {sorted(corners)}")
+    raise ModelError(
         f"uncertainty.{key}", key,
         "one of grasp.position, object.com, object.mass, grasp.friction, grasp.force, "
         "object.vertices.K, surfaces.NAME.friction, corners.NAME.friction",
@@ -110,10 +107,10 @@ class Scenario:
     def __post_init__(self) -> None:
         names = [s.name for s in self.surfaces]
         if len(set(names)) != len(names):
-            raise ScenarioError("surfaces.name", names, "unique surface names")
+            raise ModelError("surfaces.name", names, "unique surface names")
         cnames = [c.name for c in self.corners]
         if len(set(cnames)) != len(cnames):
-            raise ScenarioError("corners.name", cnames, "unique corner names")
+            raise ModelError("corners.name", cnames, "unique corner names")
         self.check_mode(self.mode, "mode")
         if self.task.goal_contacts is not None:
             self.check_mode(self.task.goal_contacts, "task.goal_contacts")
@@ -122,37 +119,30 @@ class Scenario:
             n = _uncertainty_shape(key, len(self.object.vertices), set(names), set(cnames))
             vals = tuple(float(v) for v in np.atleast_1d(np.asarray(hw, dtype=float)))
             if len(vals) != n:
-                raise ScenarioError(f"uncertainty.{key}", hw, f"{n} half-width(s)")
+                raise ModelError(f"uncertainty.{key}", hw, f"{n} half-width(s)")
             if any(not math.isfinite(v) or v < 0 for v in vals):
-                raise ScenarioError(f"uncertainty.{key}", hw, "non-negative half-widths")
+                raise ModelError(f"uncertainty.{key}", hw, "non-negative half-widths")
             unc.append((key, vals))
         object.__setattr__(self, "uncertainty", tuple(unc))
         object.__setattr__(self, "_hash", hash((self.name, self.object, self.grasp, self.surfaces,
                                                 self.corners, self.mode, self.task,
                                                 self.uncertainty)))
-        # Paper assumption 3: the grasp must hold the object against gravity (G^T D G < 1).
-        if gravity_load_ratio(self, self.task.start_angle, self.grasp.position) >= 1.0:
-            raise ScenarioError(
-                "grasp.force", self.grasp.force,
-                "a grip that holds the object against gravity at task.start_angle_deg "
-                "(G^T D G < 1, paper assumption 3)",
-            )
 
     # -- lookups -----------------------------------------------------------------------------
     def surface(self, name: str) -> Surface:
         for s in self.surfaces:
             if s.name == name:
                 return s
-        raise ScenarioError("surface", name, f"one of {[s.name for s in self.surfaces]}")
+        raise ModelError("surface", name, f"one of {[s.name for s in self.surfaces]}")
 
     def corner(self, name: str) -> Corner:
         for c in self.corners:
             if c.name == name:
                 return c
-        raise ScenarioError("corner", name, f"one of {[c.name for c in self.corners]}")
+        raise ModelError("corner", name, f"one of {[c.name for c in self.corners]}")
 
     def check_mode(self, mode: ContactMode, key: str = "mode") -> None:
-        """Raise :class:`ScenarioError` if ``mode`` names vertices, faces or surfaces not here."""
+        """Raise :class:`ModelError` if ``mode`` names vertices, faces or surfaces not here."""
         n = len(self.object.vertices)
         snames = {s.name for s in self.surfaces}
         cnames = {c.name for c in self.corners}
@@ -160,19 +150,19 @@ class Scenario:
             ck = f"{key}.contacts.{i}"
             if isinstance(c, VertexContact):
                 if c.vertex >= n:
-                    raise ScenarioError(f"{ck}.vertex", c.vertex, f"a vertex index < {n}")
+                    raise ModelError(f"{ck}.vertex", c.vertex, f"a vertex index < {n}")
                 if c.surface not in snames:
-                    raise ScenarioError(f"{ck}.surface", c.surface,
+                    raise ModelError(f"{ck}.surface", c.surface,
                                         f"a surface name in {sorted(snames)}")
             else:
                 if c.face >= n:
-                    raise ScenarioError(f"{ck}.face", c.face, f"a face index < {n}")
+                    raise ModelError(f"{ck}.face", c.face, f"a face index < {n}")
                 if c.corner not in cnames:
-                    raise ScenarioError(f"{ck}.corner", c.corner,
+                    raise ModelError(f"{ck}.corner", c.corner,
                                         f"a corner name in {sorted(cnames)}")
                 _, _, length = self.object.face(c.face)
                 if not (0.0 <= c.along <= length):
-                    raise ScenarioError(f"{ck}.along", c.along, f"a distance in [0, {length:g}] m")
+                    raise ModelError(f"{ck}.along", c.along, f"a distance in [0, {length:g}] m")
 
     @property
     def is_uncertain(self) -> bool:
@@ -181,97 +171,6 @@ class Scenario:
     def with_mode(self, mode: ContactMode) -> Scenario:
         return replace(self, mode=mode)
 
-    # -- (de)serialisation ---------------------------------------------------------------------
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> Scenario:
-        """Build and validate a scenario from the TOML-shaped dict of INTERFACES.md."""
-        if not isinstance(d, dict):
-            raise ScenarioError("(file)", type(d).__name__, "a table")
-        unknown = set(d) - _TOP_KEYS
-        if unknown:
-            raise ScenarioError(sorted(unknown)[0], "(unknown key)", f"one of {sorted(_TOP_KEYS)}")
-        for k in ("name", "object", "grasp", "mode", "task"):
-            if k not in d:
-                raise ScenarioError(k, None, "this key (missing)")
-        obj = _table(d, "object")
-        _require(obj, "object", ("vertices", "mass", "com"))
-        objm = ObjectModel(tuple(obj["vertices"]) if isinstance(obj["vertices"], list)
-                           else obj["vertices"], obj["mass"], obj["com"])
-        g = _table(d, "grasp")
-        _require(g, "grasp", ("position", "friction", "force"))
-        grasp = GraspModel(g["position"], g["friction"], g["force"], g.get("patch_radius", 0.01),
-                           g.get("fingers", 2), g.get("kappa"))
-        surfaces = []
-        for i, s in enumerate(_list(d, "surfaces")):
-            if not isinstance(s, dict):
-                raise ScenarioError(f"surfaces.{i}", s, "a table")
-            _require(s, f"surfaces.{i}", ("name", "point", "normal", "friction"))
-            surfaces.append(Surface(s["name"], s["point"], s["normal"], s["friction"]))
-        corners = []
-        for i, c in enumerate(_list(d, "corners")):
-            if not isinstance(c, dict):
-                raise ScenarioError(f"corners.{i}", c, "a table")
-            _require(c, f"corners.{i}", ("name", "point", "friction"))
-            corners.append(Corner(c["name"], c["point"], c["friction"]))
-        mode = ContactMode.from_dict(_table(d, "mode"), "mode")
-        t = _table(d, "task")
-        _require(t, "task", ("start_angle_deg", "goal_angle_deg"))
-        task = Task(
-            start_angle=math.radians(_num("task.start_angle_deg", t["start_angle_deg"])),
-            goal_angle=math.radians(_num("task.goal_angle_deg", t["goal_angle_deg"])),
-            goal_angle_tolerance=math.radians(
-                _num("task.goal_angle_tolerance_deg", t.get("goal_angle_tolerance_deg", 0.5))),
-            goal_grasp=t.get("goal_grasp"),
-            goal_grasp_tolerance=_num("task.goal_grasp_tolerance",
-                                      t.get("goal_grasp_tolerance", 0.002)),
-            anchor=t.get("anchor"),
-            goal_contacts=_goal_mode(t.get("goal_contacts"), mode),
-            grasp_region=t.get("grasp_region"),
-        )
-        unc = d.get("uncertainty", {}) or {}
-        if not isinstance(unc, dict):
-            raise ScenarioError("uncertainty", unc, "a table of half-widths")
-        return Scenario(
-            name=str(d["name"]),
-            description=str(d.get("description", "")),
-            object=objm, grasp=grasp, surfaces=tuple(surfaces), corners=tuple(corners),
-            mode=mode, task=task, uncertainty=tuple((k, v) for k, v in unc.items()),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """The TOML-shaped dict (same keys as the scenario file)."""
-        t = self.task
-        task: dict[str, Any] = {
-            "start_angle_deg": math.degrees(t.start_angle),
-            "goal_angle_deg": math.degrees(t.goal_angle),
-            "goal_angle_tolerance_deg": math.degrees(t.goal_angle_tolerance),
-        }
-        if t.goal_grasp is not None:
-            task["goal_grasp"] = list(t.goal_grasp)
-            task["goal_grasp_tolerance"] = t.goal_grasp_tolerance
-        if t.anchor is not None:
-            task["anchor"] = list(t.anchor)
-        if t.goal_contacts is not None:
-            task["goal_contacts"] = t.goal_contacts.to_dict()
-        if t.grasp_region is not None:
-            task["grasp_region"] = [list(t.grasp_region[0]), list(t.grasp_region[1])]
-        g = self.grasp
-        return {
-            "name": self.name,
-            "description": self.description,
-            "object": {"vertices": [list(v) for v in self.object.vertices],
-                       "mass": self.object.mass, "com": list(self.object.com)},
-            "grasp": {"position": list(g.position), "friction": g.friction, "force": g.force,
-                      "patch_radius": g.patch_radius, "fingers": g.fingers, "kappa": g.kappa},
-            "surfaces": [{"name": s.name, "point": list(s.point), "normal": list(s.normal),
-                          "friction": s.friction} for s in self.surfaces],
-            "corners": [{"name": c.name, "point": list(c.point), "friction": c.friction}
-                        for c in self.corners],
-            "mode": self.mode.to_dict(),
-            "task": task,
-            "uncertainty": {k: (list(v) if len(v) > 1 else v[0]) for k, v in self.uncertainty},
-        }
-
 
 def gravity_load_ratio(scn: Scenario, angle: float, grasp: Vec2) -> float:
     """``G^T D G`` (dimensionless): gravity's load on the limit surface; >= 1 = cannot hold."""
@@ -279,43 +178,6 @@ def gravity_load_ratio(scn: Scenario, angle: float, grasp: Vec2) -> float:
     w = scn.object.mass * GRAVITY
     G = np.array([0.0, -w, -w * r[0]])
     return float(np.sum(G * G / scn.grasp.tau()))
-
-
-def _goal_mode(raw, start: ContactMode) -> ContactMode | None:
-    """``task.goal_contacts``: a table like ``[mode]`` (rotation defaults to the start mode's)
-    or just the list of contacts."""
-    if raw is None:
-        return None
-    d = {"contacts": raw} if isinstance(raw, list) else raw
-    if not isinstance(d, dict):
-        raise ScenarioError("task.goal_contacts", raw, "a table like [mode] or a contact list")
-    return ContactMode.from_dict({"rotation": start.rotation, **d}, "task.goal_contacts")
-
-
-def _table(d: dict, key: str) -> dict:
-    v = d.get(key)
-    if not isinstance(v, dict):
-        raise ScenarioError(key, v, "a table")
-    return v
-
-
-def _list(d: dict, key: str) -> list:
-    v = d.get(key, [])
-    if not isinstance(v, list):
-        raise ScenarioError(key, v, "an array of tables")
-    return v
-
-
-def _require(d: dict, prefix: str, keys: tuple[str, ...]) -> None:
-    for k in keys:
-        if k not in d:
-            raise ScenarioError(f"{prefix}.{k}", None, "this key (missing)")
-
-
-def _num(key: str, v: object) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ScenarioError(key, v, "a finite number")
-    return float(v)
 
 
 __all__ = ["CornerContact", "Scenario", "Task", "VertexContact", "gravity_load_ratio"]

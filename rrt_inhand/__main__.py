@@ -1,5 +1,5 @@
 """``python -m rrt_inhand`` = the ``rrt-inhand`` command."""
 
-from .cli import entry
+from rrt_inhand.cli import entry
 
 entry()

@@ -1,18 +1,55 @@
-"""Errors of the planning, file and robot layers (all derive from :class:`RrtInhandError`)."""
+"""The application's one error hierarchy (root :class:`RrtInhandError`).
+
+Import-light on purpose (no numpy, no mechanics): the command line imports it to build its
+parser. Errors of the mechanics layer (:class:`contact_modes.errors.ContactModesError`) are
+turned into these at the boundaries (the scenario validator, the command line).
+"""
 
 from __future__ import annotations
 
-from contact_modes.errors import ModeError, RrtInhandError, ScenarioError
-
 __all__ = [
-    "ModeError",
     "ModeBroken",
     "NoPlanFound",
+    "NotCertified",
     "PlanFormatError",
     "RobotError",
     "RrtInhandError",
     "ScenarioError",
+    "TaskMissed",
+    "UsageError",
 ]
+
+
+class RrtInhandError(Exception):
+    """Base of every error rrt-inhand raises on purpose."""
+
+
+class UsageError(RrtInhandError):
+    """A command-line option or combination of options is invalid (exit 2)."""
+
+
+class ScenarioError(RrtInhandError):
+    """A scenario value or file is malformed.
+
+    ``key`` names the offending key (dotted path as in the TOML file, e.g.
+    ``surfaces[0].normal``), ``value`` is what was found and ``expected`` what was expected;
+    ``str(err)`` is one line naming all three.
+    """
+
+    def __init__(self, key: str, value: object, expected: str) -> None:
+        self.key = key
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{key}: got {_short(value)}, expected {expected}")
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+class PlanFormatError(RrtInhandError):
+    """A plan, tree or mode-graph file is malformed, of another format or of another version."""
 
 
 class NoPlanFound(RrtInhandError):
@@ -23,8 +60,8 @@ class NoPlanFound(RrtInhandError):
         super().__init__(message)
 
 
-class PlanFormatError(RrtInhandError):
-    """A plan file is malformed, of another format or of another version."""
+class NotCertified(RrtInhandError):
+    """A plan failed certification (``rrt-inhand certify``, exit 3)."""
 
 
 class RobotError(RrtInhandError):
@@ -33,3 +70,7 @@ class RobotError(RrtInhandError):
 
 class ModeBroken(RrtInhandError):
     """Execution lost the planned contact mode (contact separated or slipped too far)."""
+
+
+class TaskMissed(RrtInhandError):
+    """Execution kept the mode but missed the task (final angle or grasp out of tolerance)."""

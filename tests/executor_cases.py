@@ -176,7 +176,7 @@ def lift_plan(scenario: dict, angle_deg: float, lift: float = 0.003, steps: int 
 
 
 def start_server(tmp_path, *args: str):
-    """Start ``python -m rrt_inhand.executor.server`` in a subprocess on a free loopback port.
+    """Start ``python -m rrt_inhand.execution.server`` in a subprocess on a free loopback port.
 
     Returns ``(process, port, log_path)``; the caller terminates the process.
     """
@@ -185,14 +185,14 @@ def start_server(tmp_path, *args: str):
     import subprocess
     import sys
 
-    import rrt_inhand.executor as ex
+    import rrt_inhand.execution as ex
 
     log = tmp_path / "server.log"
     env = dict(os.environ)
     root = str(pathlib.Path(ex.__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rrt_inhand.executor.server", "--port", "0", "--log", str(log),
+        [sys.executable, "-m", "rrt_inhand.execution.server", "--port", "0", "--log", str(log),
          *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()
     if not line.startswith("listening on "):

@@ -56,11 +56,10 @@ def tree_file(plan_file):
 
 def test_rrt_inhand_and_its_parser_never_import_viz():
     code = ("import sys, rrt_inhand, rrt_inhand.cli as c\n"
-            "c._load_extensions()\n"
             "p = c.build_parser()\n"
             "assert {'figure', 'view'} <= set(p._subparsers._group_actions[0].choices)\n"
             "bad = [m for m in sys.modules if m == 'viz' or m.startswith(('viz.', 'matplotlib', "
-            "'meshcat'))]\n"
+            "'meshcat', 'numpy', 'ompl', 'numba'))]\n"
             "assert not bad, bad\n"
             "import viz.figures\n"
             "assert 'matplotlib.pyplot' not in sys.modules  # figures use no pyplot state\n")
@@ -96,13 +95,13 @@ def test_figure_bad_scenario_exits_2_without_traceback(tmp_path):
 @pytest.mark.parametrize("kind, argv, message", [
     ("plan", ["figure", "plan", "{missing}", "--out", "{png}"], "no such plan file"),
     ("plan", ["figure", "plan", "{plan}", "--out", "{png}", "--angle-deg", "70"], "do not apply"),
-    ("scenario", ["figure", "robust", "s1-single-pivot", "--out", "{dir}/x.jpg"], ".png, .pdf"),
+    ("scenario", ["figure", "robust", "s1-single-pivot", "--out", "{dir}/x.jpg"], ".png or .pdf"),
     ("scenario", ["figure", "motion", "s1-single-pivot", "--out", "{png}", "--grasp", "1", "1"],
-     "inside the object polygon"),
+     "on the object"),
     ("scenario", ["figure", "wrench", "s1-single-pivot", "--out", "{png}", "--angle-deg", "inf"],
-     "finite angle"),
-    ("scenario", ["figure", "wrench", "s1-single-pivot", "--out", "{dir}/no/dir/x.png"],
-     "no such directory"),
+     "not a finite number"),
+    ("scenario", ["figure", "wrench", "s1-single-pivot", "--out", "{png}", "--dpi", "5"],
+     "outside [10, 1200]"),
     ("plan", ["figure", "plan", "{scenario_as_plan}", "--out", "{png}"], "not valid JSON"),
 ])
 def test_figure_bad_input_exits_2(kind, argv, message, tmp_path, plan_file, capsys):
@@ -119,10 +118,9 @@ def test_figure_bad_input_exits_2(kind, argv, message, tmp_path, plan_file, caps
 
 
 def test_figure_unknown_kind_is_an_argparse_error(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["figure", "torque", "s1-single-pivot", "--out", "x.png"])
-    assert exc.value.code == 2
-    assert "invalid choice" in capsys.readouterr().err
+    assert main(["figure", "torque", "s1-single-pivot", "--out", "x.png"]) == 2
+    err = capsys.readouterr().err
+    assert "invalid choice" in err and len(err.strip().splitlines()) == 1
 
 
 def test_figure_plan_in_process(tmp_path, plan_file, capsys):

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from mechanics_reference import KINDS, cone_bruteforce, random_case, wrap
 
-from contact_modes import ContactMode, Scenario, VertexContact, motion_cone, motion_cone_result
-from rrt_inhand.scenario_io import load_scenario_dict
+from contact_modes import ContactMode, VertexContact, motion_cone, motion_cone_result
+from rrt_inhand.formats.scenario import load_scenario_dict, scenario_from_dict
 
 TOL = math.radians(0.01)   # edge agreement (rad)
 TINY = math.radians(0.01)  # emptiness may disagree only for admissible sets narrower than this
@@ -51,7 +51,7 @@ def _run_kind(kind: str, seed: int) -> list[Outcome]:
     out = []
     for _ in range(N_PER_KIND):
         d, phi = random_case(rng, kind)
-        scn = Scenario.from_dict(d)
+        scn = scenario_from_dict(d)
         ref = cone_bruteforce(d, phi)
         res = motion_cone_result(scn, phi)
         cone = res.cone
@@ -124,7 +124,7 @@ SWEEPS = [
 @pytest.mark.parametrize(("name", "angles"), SWEEPS, ids=[s[0] for s in SWEEPS])
 def test_builtin_scenarios_match_bruteforce(name, angles):
     d = load_scenario_dict(name)
-    scn = Scenario.from_dict(d)
+    scn = scenario_from_dict(d)
     n_cmp = 0
     for a in angles:
         phi = math.radians(a)
@@ -140,7 +140,7 @@ def test_builtin_scenarios_match_bruteforce(name, angles):
 def test_m1_second_mode_matches_bruteforce():
     # MECHANICS 9, M1: vertex 0 slides left on the table, vertex 1 down the wall, cw, 60 -> 40
     d = load_scenario_dict("m1-pivot-then-lean")
-    scn = Scenario.from_dict(d)
+    scn = scenario_from_dict(d)
     mode_d = d["task"]["goal_contacts"]
     mode = ContactMode.from_dict(mode_d)
     n_cmp = 0
@@ -163,7 +163,7 @@ def test_single_sliding_contact_cone_spanned_by_dW_and_slide_t(slide):
     # t = (n_y, -n_x) = (1, 0) for the table, so one edge is exactly 0 or 180 deg.
     d = load_scenario_dict("s1-single-pivot")
     mode_d = {"rotation": "cw", "contacts": [{"vertex": 0, "surface": "table", "slide": slide}]}
-    scn = Scenario.from_dict(d)
+    scn = scenario_from_dict(d)
     mode = ContactMode("cw", (VertexContact(0, "table", slide),))
     slide_dir = 0.0 if slide > 0 else math.pi
     n_cmp = 0
@@ -252,7 +252,7 @@ def test_literal_cases(name):
     (d, phi), kinds, (lo_deg, hi_deg) = LITERAL_CASES[name]
     ref = cone_bruteforce(d, phi)
     assert ref.kept_kinds() == kinds
-    res = motion_cone_result(Scenario.from_dict(d), phi)
+    res = motion_cone_result(scenario_from_dict(d), phi)
     assert res.cone is not None
     assert edge_error(res.cone, ref.kept()) < TOL
     assert res.cone.degrees() == pytest.approx((lo_deg, hi_deg), abs=0.002)
@@ -263,7 +263,7 @@ def test_split_cone_keeps_the_wider_piece():
     (d, phi), _, _ = LITERAL_CASES["split"]
     ref = cone_bruteforce(d, phi)
     assert ref.split and ref.kinds == [("root", "end"), ("end", "root")]
-    res = motion_cone_result(Scenario.from_dict(d), phi)
+    res = motion_cone_result(scenario_from_dict(d), phi)
     assert "split" in res.reason
     # one interval never holds directions outside the cone: the other piece stays out of it
     other = min(ref.pieces, key=lambda p: p[1] - p[0])

@@ -33,14 +33,13 @@ from contact_modes import (
     ConeOracle,
     ContactMode,
     ModeError,
-    Scenario,
     linear_motion_cone,
     motion_cone,
     robust_motion_cone,
 )
 from contact_modes.cones import box_vertices
 from contact_modes.kinematics import ArcSolver
-from rrt_inhand.scenario_io import load_scenario_dict
+from rrt_inhand.formats.scenario import load_scenario_dict, scenario_from_dict
 
 DEG = math.pi / 180.0
 TOL = 0.01 * DEG
@@ -59,7 +58,7 @@ BUILTIN = {
                  (40.0, 90.0)),
 }
 _DICTS = {name: load_scenario_dict(name) for name, _, _ in BUILTIN.values()}
-_SCN = {name: Scenario.from_dict(d) for name, d in _DICTS.items()}
+_SCN = {name: scenario_from_dict(d) for name, d in _DICTS.items()}
 
 
 @st.composite
@@ -79,7 +78,7 @@ def cases(draw):
     seed = draw(st.integers(0, 2**31 - 1))
     kind = draw(st.sampled_from(KINDS))
     d, phi = random_case(np.random.default_rng(seed), kind)
-    return d, Scenario.from_dict(d), phi, d["mode"], ContactMode.from_dict(d["mode"]), \
+    return d, scenario_from_dict(d), phi, d["mode"], ContactMode.from_dict(d["mode"]), \
         tuple(d["grasp"]["position"])
 
 
@@ -185,7 +184,7 @@ def test_outside_directions_are_rejected(case, side, beyond_deg):
 def test_empty_cone_rejects_every_direction():
     # S1 on mu = 0.1 at 90 deg is empty (paper Fig. 5): no direction decomposes
     d = load_scenario_dict("s1-low-friction")
-    scn = Scenario.from_dict(d)
+    scn = scenario_from_dict(d)
     phi = math.radians(90)
     assert motion_cone(scn, phi) is None and cone_bruteforce(d, phi).empty
     solver = ArcSolver(scn, phi, scn.grasp.position, scn.mode)
@@ -234,7 +233,7 @@ ROBUST = {"s1": ("s1-single-pivot", (60.0, 89.0)), "s2": ("s2-two-point", (20.0,
 def test_robust_cone_inside_every_vertex_cone(key, a, off):
     name, (a0, a1) = ROBUST[key]
     d = _DICTS.get(name) or load_scenario_dict(name)
-    scn = _SCN.get(name) or Scenario.from_dict(d)
+    scn = _SCN.get(name) or scenario_from_dict(d)
     phi = math.radians(a0 + a * (a1 - a0))
     grasp = (scn.grasp.position[0] + off[0], scn.grasp.position[1] + off[1])
     Z = box_vertices(int(sum(np.count_nonzero(np.atleast_1d(v)) for v in d["uncertainty"].values())))

@@ -9,7 +9,7 @@ import pytest
 from executor_cases import S1, pivot_plan
 
 from rrt_inhand.errors import PlanFormatError, RobotError, RrtInhandError
-from rrt_inhand.executor import (
+from rrt_inhand.execution import (
     ExecutionReport,
     KinematicDriver,
     Limits,
@@ -20,8 +20,8 @@ from rrt_inhand.executor import (
     open_driver,
     trajectory_from_plan,
 )
-from rrt_inhand.executor import protocol as P
-from rrt_inhand.executor.driver import LimitGuard, StartPose
+from rrt_inhand.execution import protocol as P
+from rrt_inhand.execution.driver import LimitGuard, StartPose
 
 
 def _sp(seq, t, p, v=(0.0, 0.0)):

@@ -9,10 +9,10 @@ import pytest
 from executor_cases import S1, lift_plan, pivot_plan, s1
 
 from rrt_inhand.errors import ScenarioError
-from rrt_inhand.executor import StartPose, execute
+from rrt_inhand.execution import StartPose, execute
 
 pytest.importorskip("mujoco")
-from rrt_inhand.executor.sim import (  # noqa: E402
+from rrt_inhand.execution.sim import (  # noqa: E402
     SimDriver,
     SimOptions,
     SimWorld,
@@ -62,8 +62,8 @@ def test_pads_stick_inside_the_limit_surface_and_slip_outside(direction):
         w = SimWorld(sc, start, SimOptions(gravity=False, **FAST))
         w.advance(0.02)
         u = np.asarray(direction)
-        wrench = scale * u / limit_surface_value(u, w.spec.tau)
-        assert limit_surface_value(wrench, w.spec.tau) == pytest.approx(scale)
+        wrench = scale * u / limit_surface_value(u, w.spec.grasp.tau())
+        assert limit_surface_value(wrench, w.spec.grasp.tau()) == pytest.approx(scale)
         g0, a0 = w.grasp(), w.object_pose()[0]
         w.set_object_wrench(wrench)
         w.advance(0.2)
@@ -158,3 +158,35 @@ def test_paper_table_i_robust_plan_holds_where_the_naive_one_slips():
     assert results[True].outcome == "success" and results[True].max_slip < 1e-4
     assert results[False].outcome == "mode_broken" and results[False].max_slip > 1e-3
     assert "vertex 0 on table slipped" in results[False].reason
+
+
+@pytest.mark.parametrize("as_value", [False, True], ids=["table", "Scenario"])
+def test_corner_box_follows_the_rotation_sense_for_any_scenario_input(as_value):
+    """The corner box leaves free the side the face sweeps into: with the face direction e
+    (world x here) and half-size h it sits at pc - h n - h e for cw and pc - h n + h e for ccw.
+    Before the one scenario model, a Scenario value was always placed as cw."""
+    import re
+
+    from rrt_inhand.formats.scenario import scenario_from_dict
+
+    base = {
+        "name": "bar-on-corner",
+        "object": {"vertices": [[0, 0], [0.2, 0], [0.2, 0.03], [0, 0.03]], "mass": 0.1,
+                   "com": [0.1, 0.015]},
+        "grasp": {"position": [0.15, 0.015], "friction": 0.4, "force": 20.0},
+        "corners": [{"name": "edge", "point": [0.0, 0.0], "friction": 0.3}],
+        "mode": {"rotation": "cw", "contacts": [{"corner": "edge", "face": 0, "along": 0.05,
+                                                 "slide": 0}]},
+        "task": {"start_angle_deg": 0.0, "goal_angle_deg": -30.0},
+    }
+    h = SimOptions().corner_size
+    start = StartPose(0.0, (0.15, 0.015), (0.1, 0.015))
+    centres = {}
+    for rotation in ("cw", "ccw"):
+        d = dict(base, mode=dict(base["mode"], rotation=rotation))
+        xml = build_mjcf(scenario_from_dict(d) if as_value else d, start)
+        pos = re.search(r'name="corner:edge" type="box" pos="([^"]+)"', xml).group(1)
+        centres[rotation] = np.array([float(x) for x in pos.split()])
+    # face 0 of the bar lies on the corner: inward normal n = (0, 1), direction e = (1, 0)
+    assert centres["cw"][:2] == pytest.approx([-h, -h], abs=1e-9)
+    assert centres["ccw"][:2] == pytest.approx([h, -h], abs=1e-9)

@@ -16,11 +16,11 @@ import pytest
 from executor_cases import S1, pivot_plan, read_log, start_server
 
 from rrt_inhand.errors import RobotError
-from rrt_inhand.executor import Limits, Setpoint, StartPose, execute, trajectory_from_plan
-from rrt_inhand.executor import protocol as P
-from rrt_inhand.executor.driver import LimitGuard
-from rrt_inhand.executor.server import RobotServer
-from rrt_inhand.executor.tcp import RemoteError, TcpDriver
+from rrt_inhand.execution import Limits, Setpoint, StartPose, execute, trajectory_from_plan
+from rrt_inhand.execution import protocol as P
+from rrt_inhand.execution.driver import LimitGuard
+from rrt_inhand.execution.server import RobotServer
+from rrt_inhand.execution.tcp import RemoteError, TcpDriver
 
 LIMITS = Limits(workspace=(-0.5, 0.5, -0.5, 0.5), max_speed=0.02, max_accel=0.2)
 
@@ -355,7 +355,7 @@ def test_execute_reports_a_stalled_client_as_a_fault_with_its_partial_report(ser
 
 
 def test_server_cli_refuses_non_loopback_addresses(capsys):
-    from rrt_inhand.executor.server import main
+    from rrt_inhand.execution.server import main
 
     assert main(["--host", "192.0.2.7", "--port", "0"]) == 2
     assert "loopback only" in capsys.readouterr().err

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rrt_inhand.errors import PlanFormatError
-from rrt_inhand.executor import plan_waypoints, time_parameterise, trajectory_from_plan
+from rrt_inhand.execution import plan_waypoints, time_parameterise, trajectory_from_plan
 
 
 def _check(tr, wp, vmax, amax, rate):

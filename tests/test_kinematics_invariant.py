@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from contact_modes import motion_cone
 from contact_modes.kinematics import ArcSolver, initial_state, step
-from rrt_inhand.scenario_io import load_scenario_dict
+from rrt_inhand.formats.scenario import load_scenario_dict
 
 DEG = math.pi / 180.0
 

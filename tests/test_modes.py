@@ -28,8 +28,8 @@ from contact_modes.geometry import rot
 from contact_modes.guards import BREAK, MAKE, project_state, step_to_guard
 from contact_modes.kinematics import State, initial_state, step
 from rrt_inhand import NoPlanFound, PlanFormatError, PlanningProblem, load_plan, load_scenario
-from rrt_inhand.modegraph import ModeGraph, transition_kind
-from rrt_inhand.multimode import MultiModePlanner
+from rrt_inhand.formats.modegraph import ModeGraph, transition_kind
+from rrt_inhand.planning.multimode import MultiModePlanner
 
 r = math.radians
 LEAN = ContactMode("cw", (VertexContact(0, "table", -1), VertexContact(1, "wall", -1)))

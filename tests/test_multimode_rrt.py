@@ -13,8 +13,8 @@ import pytest
 
 from contact_modes.kinematics import initial_state, penetration
 from rrt_inhand import PlanningProblem, load_scenario
-from rrt_inhand.modegraph import ModeGraph
-from rrt_inhand.rrt import RRTPlanner
+from rrt_inhand.formats.modegraph import ModeGraph
+from rrt_inhand.planning.rrt import RRTPlanner
 
 
 @pytest.mark.parametrize("robust", [False, True])

@@ -15,9 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rrt_inhand import ompl_backend as ob_
 from rrt_inhand.errors import NoPlanFound
-from rrt_inhand.ompl_backend import (
+from rrt_inhand.planning.ompl_backend import (
     PLANNERS,
     GoalSpec,
     KinoProblem,
@@ -302,34 +301,17 @@ def test_bad_inputs_raise_value_error():
         GoalSpec(angle=1.0, angle_tolerance=0.0)
 
 
-def test_plan_frees_ompl_objects_and_leak_report_is_hidden():
-    """Without the exit filter a plan leaves nothing for nanobind to report; OMPL objects
-    held in globals do make it report leaks, and the filter hides that."""
-    prelude = textwrap.dedent(f"""
+def test_plan_frees_ompl_objects_and_import_leaves_stderr_alone():
+    """A plan leaves nothing for nanobind to report at exit, and importing the planning layer
+    installs no process-wide hook: a library user's own exit message still reaches stderr."""
+    code = textwrap.dedent(f"""
         import atexit, runpy, sys
-        from rrt_inhand import ompl_backend
-        if sys.argv[1] == "unfiltered":
-            atexit.unregister(ompl_backend._discard_stderr_at_exit)
+        atexit.register(lambda: print("user exit message", file=sys.stderr))
+        from rrt_inhand.planning import ompl_backend
         mod = runpy.run_path({str(Path(__file__))!r})
         mod["fingerprint"](1)
     """)
-    leaky = prelude + textwrap.dedent("""
-        from ompl import base, control
-        SPACE = base.RealVectorStateSpace(3)
-        SI = control.SpaceInformation(SPACE, control.RealVectorControlSpace(SPACE, 1))
-        PDEF = base.ProblemDefinition(SI)
-        class G(base.GoalRegion):
-            def distanceGoal(self, s):
-                return 1.0
-        PDEF.setGoal(G(SI))
-    """)
-
-    def stderr(code: str, mode: str) -> str:
-        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stderr
-        return out.stderr
-
-    assert "nanobind" not in stderr(prelude, "unfiltered")
-    assert "nanobind: leaked" in stderr(leaky, "unfiltered")
-    assert "leaked" not in stderr(leaky, "filtered")
-    assert ob_.silence_nanobind_leak_report() is None  # idempotent
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "nanobind" not in out.stderr
+    assert "user exit message" in out.stderr

@@ -11,7 +11,7 @@ import pytest
 
 from contact_modes.kinematics import initial_state, step
 from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
-from rrt_inhand.rrt import RRTPlanner, x_to_state
+from rrt_inhand.planning.rrt import RRTPlanner, x_to_state
 
 
 def _check_step_by_step(plan, problem):
@@ -115,7 +115,7 @@ def test_low_friction_no_plan():
 
 def test_state_vector_round_trip(s3):
     st = initial_state(s3)
-    from rrt_inhand.rrt import state_to_x
+    from rrt_inhand.planning.rrt import state_to_x
 
     back = x_to_state(state_to_x(st, s3, 0, 0.0), s3, [st.mode])
     assert back == st

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 import umsgpack
 
-from contact_modes.errors import ScenarioError
-from rrt_inhand.errors import PlanFormatError
+from rrt_inhand.errors import PlanFormatError, ScenarioError
+from rrt_inhand.formats.tree import SearchTree, tree_from_dict
 from viz.build import build_scene
 from viz.html import static_html, write_plan_html, write_static_html
 from viz.plan import plan_frames
@@ -34,7 +34,7 @@ from viz.scene import (
     triangulate_polygon,
     wedge_mesh,
 )
-from viz.tree import TreeDrawing, mode_colors, synthetic_pivot_tree, tree_from_json
+from viz.tree import mode_colors, synthetic_pivot_tree
 from viz.viewer import MeshcatViewer, serve
 
 CHROMIUM = "/usr/bin/chromium"
@@ -179,14 +179,15 @@ def test_start_poses_put_the_starting_contacts_on_the_environment(s1, s2, s3):
 
 
 def test_scenario_errors_name_the_key():
-    bad = dict(S1, object={"vertices": [[0, 0], [0, 1], [1, 0]]})  # clockwise
+    bad = dict(S1, object=dict(S1["object"], vertices=[[0, 0], [0, 1], [1, 0]]))  # clockwise
     with pytest.raises(ScenarioError, match="object.vertices"):
         ScenarioGeometry.from_dict(bad)
-    bad = dict(S1, mode={"contacts": [{"vertex": 0, "surface": "floor", "slide": 0}]})
-    with pytest.raises(ScenarioError, match="mode.contacts.0.surface"):
-        ScenarioGeometry.from_dict(bad).start_pose()
+    bad = dict(S1, mode={"rotation": "cw",
+                         "contacts": [{"vertex": 0, "surface": "floor", "slide": 0}]})
+    with pytest.raises(ScenarioError, match=r"mode.contacts\[0\].surface"):
+        ScenarioGeometry.from_dict(bad)
     with pytest.raises(ScenarioError, match="grasp.position"):
-        ScenarioGeometry.from_dict(dict(S1, grasp={"position": [0.1]}))
+        ScenarioGeometry.from_dict(dict(S1, grasp=dict(S1["grasp"], position=[0.1])))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,20 +284,21 @@ def test_tree_from_json_round_trip_and_labels():
     d = {"vertices": t.vertices.tolist(), "edges": t.edges.tolist(),
          "edge_paths": [p.tolist() for p in t.edge_paths], "edge_modes": list(t.edge_modes),
          "solution": list(t.solution)}
-    back = tree_from_json(d)
+    back = tree_from_dict(d)
     assert np.array_equal(back.vertices, t.vertices) and np.array_equal(back.edges, t.edges)
     assert back.edge_modes == t.edge_modes and back.solution == t.solution
     assert len(back.solution_edges()) == len(t.solution) - 1
     d["edge_modes"] = [{"rotation": "cw", "contacts": [{"vertex": 0}]}] * 50
-    labels = set(tree_from_json(d).edge_modes)
+    labels = set(tree_from_dict(d).edge_modes)
     assert labels == {'{"contacts":[{"vertex":0}],"rotation":"cw"}'}
     assert mode_colors(["a", "b", "a", "c"], (1, 2)) == {"a": 1, "b": 2, "c": 1}
 
 
 def test_tree_from_planner_states_keeps_three_columns_and_draws_without_world_paths():
-    d = {"vertices": [[1.55, 0.06, 0.01, 0.0], [1.50, 0.061, 0.011, 1.0]], "edges": [[0, 1]],
-         "edge_u": [0.3]}  # an OMPL tree dict: no world paths, no modes
-    t = tree_from_json(d)
+    d = {"vertices": [[1.55, 0.06, 0.01, 0.0], [1.50, 0.061, 0.011, 1.0]], "edges": [[0, 1]]}
+    t = tree_from_dict(d)  # planner states, no world paths, no modes
+    with pytest.raises(PlanFormatError, match="edge_u: unknown key"):
+        tree_from_dict(dict(d, edge_u=[0.3]))
     assert t.vertices.shape == (2, 3) and t.edge_modes == ("tree",)
     assert t.edge_paths[0].shape == (0, 2)
     paths = {c["path"] for c in decode(build_scene(S1, tree=t)) if c["type"] == "set_object"}
@@ -308,13 +310,13 @@ def test_tree_errors():
     base = {"vertices": [[1.5, 0.06, 0.01], [1.4, 0.06, 0.01]], "edges": [[0, 1]],
             "edge_paths": [[[0, 0], [0, 1]]], "edge_modes": ["m"]}
     with pytest.raises(PlanFormatError, match="edges"):
-        tree_from_json(dict(base, edges=[[0, 2]]))
+        tree_from_dict(dict(base, edges=[[0, 2]]))
     with pytest.raises(PlanFormatError, match="one per edge"):
-        tree_from_json(dict(base, edge_modes=[]))
+        tree_from_dict(dict(base, edge_modes=[]))
     with pytest.raises(PlanFormatError, match="no edge joins"):
-        tree_from_json(dict(base, vertices=base["vertices"] * 2, solution=[0, 2]))
+        tree_from_dict(dict(base, vertices=base["vertices"] * 2, solution=[0, 2]))
     with pytest.raises(PlanFormatError, match="vertices"):
-        TreeDrawing(np.zeros((2, 2)), np.zeros((0, 2), dtype=int), (), ())
+        SearchTree(np.zeros((2, 2)), np.zeros((0, 2), dtype=int), (), ())
 
 
 def test_tree_segments_and_state_space_panels():

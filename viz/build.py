@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from rrt_inhand.errors import PlanFormatError
+from rrt_inhand.formats.tree import SearchTree, tree_from_dict
 
 from .plan import PlanFrames, draw_plan, plan_frames, plan_start_gripper
 from .scene import (
@@ -21,7 +22,7 @@ from .scene import (
     rot2,
     setup_viewer,
 )
-from .tree import TreeDrawing, draw_tree, state_panels, tree_from_json
+from .tree import draw_tree, state_panels
 
 
 def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
@@ -31,8 +32,8 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
     """Draw a scenario, optionally a plan (as an animation) and a search tree.
 
     ``scenario`` is the TOML-shaped dict (default: the plan's ``scenario``); ``plan`` the plan
-    JSON dict (or a value with ``to_dict()`` giving it, e.g. ``rrt_inhand.plan.Plan``);
-    ``tree`` a :class:`TreeDrawing`, its JSON dict (:func:`viz.tree.tree_from_json`) or a
+    JSON dict (or a value with ``to_dict()`` giving it, e.g. ``rrt_inhand.formats.plan.Plan``);
+    ``tree`` a :class:`SearchTree`, its JSON dict (:func:`rrt_inhand.formats.tree.tree_from_dict`) or a
     value with ``to_dict()`` giving that dict. The object and pads are drawn
     at the plan's first state (or the scenario's display start pose). ``play`` starts the
     animation when the page opens (otherwise it waits at its first frame; the viewer's
@@ -41,8 +42,8 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
     """
     style = style or Style()
     if plan is not None and not isinstance(plan, dict) and hasattr(plan, "to_dict"):
-        plan = plan.to_dict()  # rrt_inhand.plan.Plan
-    if tree is not None and not isinstance(tree, (dict, TreeDrawing)) and hasattr(tree, "to_dict"):
+        plan = plan.to_dict()  # rrt_inhand.formats.plan.Plan
+    if tree is not None and not isinstance(tree, (dict, SearchTree)) and hasattr(tree, "to_dict"):
         tree = tree.to_dict()
     if scenario is None:
         if plan is None or not isinstance(plan, dict) or "scenario" not in plan:
@@ -50,7 +51,7 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
         scenario = plan["scenario"]
     geom = ScenarioGeometry.from_dict(scenario)
     if isinstance(tree, dict):
-        tree = tree_from_json(tree)
+        tree = tree_from_dict(tree)
 
     frames: PlanFrames | None = None
     if plan is not None:

@@ -41,7 +41,6 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # also registers the "3
 from contact_modes import (
     ModeError,
     Scenario,
-    ScenarioError,
     linear_motion_cone,
     motion_cone_result,
     rot,
@@ -50,6 +49,7 @@ from contact_modes import (
 from contact_modes import _kernel as K
 from contact_modes.cones import STATUS_TEXT, Cone, ConeResult, wrap_angle
 from contact_modes.kinematics import ArcSolver
+from rrt_inhand.errors import ScenarioError
 
 GIDS = {
     "wrench": ("limit-surface", "gravity", "ray-w1", "ray-w2", "ws-patch", "ws-ls-arc",
@@ -170,6 +170,7 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> Pa
                          f"{', '.join(FIGURE_FORMATS)}")
     if not (isinstance(dpi, int) and 10 <= dpi <= 1200):
         raise ValueError(f"dpi: got {dpi!r}, expected an int in [10, 1200]")
+    p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=dpi, facecolor="white")
     return p
 
@@ -517,7 +518,7 @@ def plan_figure(plan: Any, max_outlines: int = 12, max_arrows: int = 20) -> Figu
     Right, the grasp centre's path in the object frame (mm, gid ``grasp-path``): the in-hand slip.
     """
     if isinstance(plan, dict):
-        from rrt_inhand.plan import plan_from_dict
+        from rrt_inhand.formats.plan import plan_from_dict
 
         plan = plan_from_dict(plan)
     scn: Scenario = plan.scenario

@@ -24,7 +24,9 @@ import meshcat.transformations as mtf
 import numpy as np
 import umsgpack
 
-from contact_modes.errors import ScenarioError
+from contact_modes import Scenario
+from rrt_inhand.errors import ScenarioError
+from rrt_inhand.formats.scenario import scenario_from_dict
 
 ROOT = "rrt_inhand"
 """Name of the node (under meshcat's ``/meshcat``) that holds every drawing of this package."""
@@ -361,26 +363,9 @@ def draw_label(node: Any, text: str, center: np.ndarray, size: float, z: float) 
 # The scenario as drawing input
 
 
-def _vec2(key: str, value: object) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ScenarioError(key, value, "[x, y] (two numbers)") from None
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ScenarioError(key, value, "[x, y] (two finite numbers)")
-    return a
-
-
-def _get(d: Any, key: str, path: str) -> Any:
-    if not isinstance(d, dict) or key not in d:
-        raise ScenarioError(path, None if not isinstance(d, dict) else "<missing>",
-                            "a value (required key)")
-    return d[key]
-
-
 @dataclass(frozen=True, eq=False)
 class ScenarioGeometry:
-    """The drawable part of a scenario dict (INTERFACES.md): all in metres, world/object frames.
+    """The drawable part of a scenario: all in metres, world/object frames.
 
     ``vertices_obj`` (n, 2) object frame; ``grasp_obj`` the grasp centre (object frame);
     ``surfaces`` ``(name, point_world, normal_world)``; ``corners`` ``(name, point_world)``;
@@ -411,43 +396,18 @@ class ScenarioGeometry:
 
     @staticmethod
     def from_dict(scenario: Any) -> ScenarioGeometry:
-        """Read the TOML-shaped scenario dict (or any value with ``to_dict()``)."""
-        if hasattr(scenario, "to_dict") and not isinstance(scenario, dict):
-            scenario = scenario.to_dict()
-        if not isinstance(scenario, dict):
-            raise ScenarioError("scenario", type(scenario).__name__, "a TOML-shaped dict")
-        obj = _get(scenario, "object", "object")
-        verts = _get(obj, "vertices", "object.vertices")
-        try:
-            v = np.array([_vec2(f"object.vertices.{i}", p) for i, p in enumerate(verts)])
-        except TypeError:
-            raise ScenarioError("object.vertices", verts, "a list of [x, y] pairs") from None
-        grasp = _get(scenario, "grasp", "grasp")
-        g = _vec2("grasp.position", _get(grasp, "position", "grasp.position"))
-        patch = float(grasp.get("patch_radius", 0.01))
-        surfaces = []
-        for i, s in enumerate(scenario.get("surfaces", []) or []):
-            name = str(_get(s, "name", f"surfaces.{i}.name"))
-            p = _vec2(f"surfaces.{name}.point", _get(s, "point", f"surfaces.{name}.point"))
-            n = _vec2(f"surfaces.{name}.normal", _get(s, "normal", f"surfaces.{name}.normal"))
-            if abs(float(np.linalg.norm(n)) - 1.0) > 1e-6:
-                raise ScenarioError(f"surfaces.{name}.normal", n.tolist(), "a unit vector")
-            surfaces.append((name, p, n))
-        corners = []
-        for i, c in enumerate(scenario.get("corners", []) or []):
-            name = str(_get(c, "name", f"corners.{i}.name"))
-            corners.append((name, _vec2(f"corners.{name}.point",
-                                        _get(c, "point", f"corners.{name}.point"))))
-        mode = scenario.get("mode", {}) or {}
-        contacts = tuple(dict(c) for c in (mode.get("contacts", []) or []))
-        task = scenario.get("task", {}) or {}
-        start = float(task.get("start_angle_deg", 0.0))
-        anchor = task.get("anchor")
+        """The drawing view of a scenario table (validated by the one scenario reader,
+        :func:`rrt_inhand.formats.scenario.scenario_from_dict`) or of a :class:`Scenario`."""
+        scn = scenario if isinstance(scenario, Scenario) else scenario_from_dict(scenario)
         return ScenarioGeometry(
-            vertices_obj=v, grasp_obj=g, patch_radius=patch, surfaces=tuple(surfaces),
-            corners=tuple(corners), contacts=contacts, start_angle=math.radians(start),
-            anchor=None if anchor is None else _vec2("task.anchor", anchor),
-            name=str(scenario.get("name", "")))
+            vertices_obj=scn.object.vertices_array, grasp_obj=np.array(scn.grasp.position),
+            patch_radius=scn.grasp.patch_radius,
+            surfaces=tuple((x.name, np.array(x.point), np.array(x.normal)) for x in scn.surfaces),
+            corners=tuple((c.name, np.array(c.point)) for c in scn.corners),
+            contacts=tuple(c.to_dict() for c in scn.mode.contacts),
+            start_angle=scn.task.start_angle,
+            anchor=None if scn.task.anchor is None else np.array(scn.task.anchor),
+            name=scn.name)
 
     def surface(self, name: str, key: str) -> tuple[np.ndarray, np.ndarray]:
         """Point and normal (world) of surface ``name``; ``key`` names the referring key."""

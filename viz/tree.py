@@ -10,7 +10,6 @@ offset ``gx`` (top) and ``gy`` (bottom).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
@@ -19,150 +18,9 @@ from typing import Any
 import meshcat.geometry as mg
 import numpy as np
 
-from rrt_inhand.errors import PlanFormatError
+from rrt_inhand.formats.tree import SearchTree
 
 from .scene import Canvas, Style, draw_label, hex_to_rgb, ribbon_mesh, segments_object
-
-
-def _mode_label(value: object) -> Hashable:
-    """A hashable label: strings and ints as they are, anything else as canonical JSON."""
-    if isinstance(value, (str, int)) and not isinstance(value, bool):
-        return value
-    try:
-        return json.dumps(value, sort_keys=True, separators=(",", ":"))
-    except TypeError:
-        raise PlanFormatError(f"edge_modes: got {value!r}, expected a JSON value") from None
-
-
-@dataclass(frozen=True, eq=False)
-class TreeDrawing:
-    """A search tree to draw.
-
-    ``vertices`` (N, 3): ``[phi rad, gx m, gy m]``; ``edges`` (E, 2) int vertex indices;
-    ``edge_paths`` E arrays (k_e, 2) of world grasp-centre points along each edge (m; k_e may
-    be 0 when unknown: the edge is then drawn in state space only); ``edge_modes`` E hashable
-    labels; ``solution`` vertex indices of the solution path (consecutive vertices must be
-    joined by an edge), empty if none.
-    """
-
-    vertices: np.ndarray
-    edges: np.ndarray
-    edge_paths: tuple[np.ndarray, ...]
-    edge_modes: tuple[Hashable, ...]
-    solution: tuple[int, ...] = ()
-
-    def __post_init__(self) -> None:
-        v = np.asarray(self.vertices, dtype=float)
-        if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
-            raise PlanFormatError(f"vertices: shape {v.shape}, expected (N, 3) finite "
-                                  "[phi, gx, gy]")
-        e = np.asarray(self.edges)
-        if e.size == 0:
-            e = np.zeros((0, 2), dtype=np.int64)
-        if e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer):
-            raise PlanFormatError(f"edges: shape {e.shape} dtype {e.dtype}, expected (E, 2) ints")
-        if len(e) and (e.min() < 0 or e.max() >= len(v)):
-            raise PlanFormatError(f"edges: indices in [{e.min()}, {e.max()}], expected "
-                                  f"[0, {len(v) - 1}]")
-        if len(self.edge_paths) != len(e) or len(self.edge_modes) != len(e):
-            raise PlanFormatError(f"edge_paths/edge_modes: {len(self.edge_paths)}/"
-                                  f"{len(self.edge_modes)} entries, expected one per edge "
-                                  f"({len(e)})")
-        paths = []
-        for i, p in enumerate(self.edge_paths):
-            a = np.asarray(p, dtype=float)
-            if a.size == 0:
-                a = np.zeros((0, 2))
-            if a.ndim != 2 or a.shape[1] != 2 or not np.all(np.isfinite(a)):
-                raise PlanFormatError(f"edge_paths.{i}: shape {a.shape}, expected (k, 2) finite")
-            a.flags.writeable = False
-            paths.append(a)
-        modes = tuple(self.edge_modes)
-        for i, m in enumerate(modes):
-            if not isinstance(m, Hashable):
-                raise PlanFormatError(f"edge_modes.{i}: got {m!r}, expected a hashable label")
-        sol = tuple(int(s) for s in self.solution)
-        if any(not 0 <= s < len(v) for s in sol):
-            raise PlanFormatError(f"solution: got {list(sol)}, expected indices in "
-                                  f"[0, {len(v) - 1}]")
-        v = v.copy()
-        v.flags.writeable = False
-        e = e.astype(np.int64)
-        e.flags.writeable = False
-        object.__setattr__(self, "vertices", v)
-        object.__setattr__(self, "edges", e)
-        object.__setattr__(self, "edge_paths", tuple(paths))
-        object.__setattr__(self, "edge_modes", modes)
-        object.__setattr__(self, "solution", sol)
-        self.solution_edges()  # raises if the solution is not a path of the tree
-
-    def solution_edges(self) -> list[tuple[int, bool]]:
-        """Edge index and direction (True = parent to child) of each solution step."""
-        lookup: dict[tuple[int, int], int] = {}
-        for i, (a, b) in enumerate(self.edges.tolist()):
-            lookup.setdefault((a, b), i)
-        out = []
-        for a, b in zip(self.solution[:-1], self.solution[1:], strict=True):
-            if (a, b) in lookup:
-                out.append((lookup[(a, b)], True))
-            elif (b, a) in lookup:
-                out.append((lookup[(b, a)], False))
-            else:
-                raise PlanFormatError(f"solution: vertices {a} and {b} are consecutive but no "
-                                      "edge joins them")
-        return out
-
-    def world_points(self) -> np.ndarray:
-        """All world grasp-centre points of all edges, (n, 2) m."""
-        if not self.edge_paths:
-            return np.zeros((0, 2))
-        return np.concatenate(self.edge_paths, axis=0)
-
-
-def tree_from_json(d: dict[str, Any]) -> TreeDrawing:
-    """A :class:`TreeDrawing` from ``{"vertices", "edges", "edge_paths", "edge_modes",
-    "solution"}`` (lists; ``edge_paths``, ``edge_modes``, ``solution`` optional).
-
-    Vertices may have more than three columns (planner states ``(phi, gx, gy, ...)``); the
-    first three are drawn. Missing ``edge_paths`` leave every edge without a world path;
-    missing ``edge_modes`` label every edge ``"tree"``; mode values that are not strings or
-    ints (e.g. mode dicts) become canonical JSON strings. Raises :class:`PlanFormatError`
-    on malformed input.
-    """
-    if not isinstance(d, dict):
-        raise PlanFormatError(f"tree: got {type(d).__name__}, expected a JSON object")
-    for key in ("vertices", "edges"):
-        if not isinstance(d.get(key), list):
-            raise PlanFormatError(f"{key}: expected a list")
-    try:
-        vertices = np.array(d["vertices"], dtype=float)
-        edges = np.array(d["edges"], dtype=np.int64)
-    except (TypeError, ValueError) as err:
-        raise PlanFormatError(f"vertices/edges: {err}") from None
-    if vertices.size == 0:
-        vertices = vertices.reshape(0, 3)
-    if vertices.ndim == 2 and vertices.shape[1] > 3:
-        vertices = vertices[:, :3]  # planner states (phi, gx, gy, ...): draw the first three
-    if edges.size == 0:
-        edges = edges.reshape(0, 2)
-    paths = d.get("edge_paths")
-    if paths is None:
-        paths = [[] for _ in range(len(edges))]
-    modes = d.get("edge_modes")
-    if modes is None:
-        modes = ["tree"] * len(edges)
-    if not isinstance(paths, list) or not isinstance(modes, list):
-        raise PlanFormatError("edge_paths/edge_modes: expected lists")
-    try:
-        arrays = [np.array(p, dtype=float).reshape(-1, 2) for p in paths]
-    except (TypeError, ValueError) as err:
-        raise PlanFormatError(f"edge_paths: {err}") from None
-    solution = d.get("solution") or []
-    if not isinstance(solution, list):
-        raise PlanFormatError("solution: expected a list of vertex indices")
-    return TreeDrawing(vertices=vertices, edges=edges, edge_paths=tuple(arrays),
-                       edge_modes=tuple(_mode_label(m) for m in modes),
-                       solution=tuple(int(s) for s in solution))
 
 
 def mode_colors(modes: Sequence[Hashable], palette: Sequence[int]) -> dict[Hashable, int]:
@@ -209,7 +67,7 @@ def _padded_range(x: np.ndarray, min_span: float) -> tuple[float, float]:
     return mid - 0.55 * span, mid + 0.55 * span
 
 
-def state_panels(tree: TreeDrawing, world_lo: np.ndarray, world_hi: np.ndarray,
+def state_panels(tree: SearchTree, world_lo: np.ndarray, world_hi: np.ndarray,
                  gap_fraction: float = 0.12) -> tuple[StatePanel, StatePanel]:
     """The two state-space panels (gx on top, gy below) to the right of the world box.
 
@@ -234,7 +92,7 @@ def state_panels(tree: TreeDrawing, world_lo: np.ndarray, world_hi: np.ndarray,
             StatePanel(x0, x1, bottom, bottom + ph, a0, a1, gy[0], gy[1], 1))
 
 
-def draw_tree(canvas: Canvas, tree: TreeDrawing, style: Style, view_height: float,
+def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float,
               panels: Sequence[StatePanel] = ()) -> dict[Hashable, int]:
     """Draw the tree in the world and in the given state-space panels; return mode colours.
 
@@ -310,7 +168,7 @@ def synthetic_pivot_tree(n_edges: int, seed: int = 0, *, start_angle: float = ma
                          grasp: Sequence[float] = (0.06, 0.01), grasp_sigma: float = 0.004,
                          points_per_edge: int = 5,
                          modes: Sequence[Hashable] = ("stick", "slide+", "slide-"),
-                         ) -> TreeDrawing:
+                         ) -> SearchTree:
     """A random tree shaped like an RRT over S1's pivot (for demos, benchmarks and tests).
 
     Vertex 0 is ``[start_angle, *grasp]``; each new vertex extends a random earlier one by
@@ -348,5 +206,5 @@ def synthetic_pivot_tree(n_edges: int, seed: int = 0, *, start_angle: float = ma
     sol = [end]
     while sol[-1] != 0:
         sol.append(int(parents[sol[-1]]))
-    return TreeDrawing(vertices=verts, edges=edges, edge_paths=tuple(world),
+    return SearchTree(vertices=verts, edges=edges, edge_paths=tuple(world),
                        edge_modes=tuple(label), solution=tuple(reversed(sol)))

@@ -24,7 +24,7 @@ from typing import IO
 import umsgpack
 import zmq
 
-from contact_modes.errors import RrtInhandError
+from rrt_inhand.errors import RrtInhandError
 
 from .scene import Scene
 

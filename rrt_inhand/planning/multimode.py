@@ -14,7 +14,7 @@ the state invalid: the feasible modes at that state are enumerated
 (:func:`contact_modes.enumerate.enumerate_modes`), those rotating towards the goal and
 respecting the guard (a made contact is kept, a broken one dropped) are ranked (the task's
 ``goal_contacts`` first, then by cone width) and the first that can take a step is taken. Every
-transition is recorded in a :class:`~rrt_inhand.modegraph.ModeGraph`.
+transition is recorded in a :class:`~rrt_inhand.formats.modegraph.ModeGraph`.
 """
 
 from __future__ import annotations
@@ -29,11 +29,10 @@ from contact_modes.cones import mode_kind
 from contact_modes.enumerate import enumerate_modes, mode_cone, same_contacts
 from contact_modes.guards import BREAK, MAKE, Guard, project_state, step_to_guard
 from contact_modes.kinematics import ArcSolver, State, solve_origin
-
-from .errors import NoPlanFound
-from .modegraph import ModeGraph, transition_kind
-from .plan import Plan
-from .problem import PlanningProblem
+from rrt_inhand.errors import NoPlanFound
+from rrt_inhand.formats.modegraph import ModeGraph, transition_kind
+from rrt_inhand.formats.plan import Plan
+from rrt_inhand.planning.problem import PlanningProblem
 
 MIN_STEP = 1e-12  # rad: shorter pieces (a guard right at a step's start) are not exported
 

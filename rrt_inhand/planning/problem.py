@@ -13,6 +13,7 @@ from contact_modes import Cone, ContactMode, Scenario, nominal_oracle, vertex_or
 from contact_modes.cones import box_robust_cone
 from contact_modes.geometry import point_in_polygon
 from contact_modes.kinematics import State, initial_state, penetration
+from rrt_inhand.formats.scenario import check_can_hold
 
 MAX_STEP = math.radians(1.0)
 
@@ -41,6 +42,7 @@ class PlanningProblem:
             raise ValueError(f"robust_method must be 'vertex' or 'box', not {self.robust_method!r}")
         if not 0 < self.step <= MAX_STEP + 1e-12:
             raise ValueError("step must be in (0, 1 deg]")
+        check_can_hold(self.scenario)  # paper assumption 3 at the task's start
 
     @property
     def direction(self) -> int:
@@ -95,5 +97,5 @@ class PlanningProblem:
 class Planner(Protocol):
     """Plug-in point: anything that turns a problem into a plan (or raises NoPlanFound)."""
 
-    def solve(self, problem: PlanningProblem):  # -> rrt_inhand.plan.Plan
+    def solve(self, problem: PlanningProblem):  # -> rrt_inhand.formats.plan.Plan
         ...

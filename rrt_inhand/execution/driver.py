@@ -255,7 +255,7 @@ class LimitGuard:
 
 @runtime_checkable
 class Driver(Protocol):
-    """What :func:`rrt_inhand.executor.execute` needs from a robot.
+    """What :func:`rrt_inhand.execution.execute` needs from a robot.
 
     Every method raises :class:`rrt_inhand.errors.RobotError` on a fault (lost connection,
     rejected setpoint, watchdog); after a fault the robot side has stopped.

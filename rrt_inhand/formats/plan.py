@@ -6,18 +6,18 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contact_modes import Cone, ContactMode, Scenario, ScenarioError
+from contact_modes import Cone, ContactMode, Scenario
+from contact_modes.geometry import Vec2
 from contact_modes.kinematics import Step
-
-from .errors import PlanFormatError
+from rrt_inhand.errors import PlanFormatError, ScenarioError
+from rrt_inhand.formats.files import atomic_write, read_json_file
+from rrt_inhand.formats.scenario import mode_from_dict, scenario_from_dict, scenario_to_dict
 
 FORMAT = "rrt-inhand-plan"
 VERSION = 1
@@ -132,7 +132,7 @@ class Plan:
         return {
             "format": FORMAT,
             "version": VERSION,
-            "scenario": self.scenario.to_dict(),
+            "scenario": scenario_to_dict(self.scenario),
             "robust": self.robust,
             "start": {"angle": st.angle, "grasp": list(st.grasp),
                       "gripper_world": list(st.gripper_world)},
@@ -183,23 +183,6 @@ class Plan:
         atomic_write(path, buf.getvalue())
 
 
-def atomic_write(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and rename (never a half-written file)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _jsonable(v):
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
@@ -228,8 +211,79 @@ def _pair(path: str, v) -> tuple[float, float]:
     return (_num(f"{path}[0]", v[0]), _num(f"{path}[1]", v[1]))
 
 
+_PLAN_KEYS = ("format", "version", "scenario", "robust", "start", "segments", "final", "stats")
+_STEP_KEYS = ("angle", "grasp", "gripper_delta", "cone", "gripper_world")
+_POINT_KEYS = ("angle", "grasp", "gripper_world")
+
+
+def _known(d: dict, path: str, keys: tuple[str, ...]) -> None:
+    for k in d:
+        if k not in keys:
+            raise PlanFormatError(f"{path}{'.' if path else ''}{k}: unknown key (expected one of "
+                                  f"{', '.join(keys)})")
+
+
+def _step_from_dict(s: Any, q: str) -> PlanStep:
+    if not isinstance(s, dict):
+        raise PlanFormatError(f"{q}: expected an object")
+    _known(s, q, _STEP_KEYS)
+    for k in ("angle", "grasp", "gripper_delta", "cone"):
+        if k not in s:
+            raise PlanFormatError(f"{q}.{k}: missing key")
+    cone = _pair(f"{q}.cone", s["cone"])
+    if cone[1] < cone[0] or abs(cone[0]) > math.pi + 1e-9 or cone[1] - cone[0] > 2 * math.pi:
+        raise PlanFormatError(f"{q}.cone: expected [lo, hi] in radians, lo in (-pi, pi], "
+                              f"hi >= lo, got {s['cone']!r}")
+    angle = _num(f"{q}.angle", s["angle"])
+    if abs(angle) > 4 * math.pi:
+        raise PlanFormatError(f"{q}.angle: {angle!r} is not an angle in radians")
+    gw = _pair(f"{q}.gripper_world", s["gripper_world"]) if "gripper_world" in s \
+        else (math.nan, math.nan)
+    return PlanStep(angle, _pair(f"{q}.grasp", s["grasp"]),
+                    _pair(f"{q}.gripper_delta", s["gripper_delta"]), cone, gw)
+
+
+def _segment_from_dict(seg: Any, p: str, scn: Scenario) -> Segment:
+    if not isinstance(seg, dict) or "mode" not in seg or "steps" not in seg:
+        raise PlanFormatError(f"{p}: expected {{mode, steps}}")
+    _known(seg, p, ("mode", "steps"))
+    try:
+        mode = mode_from_dict(seg["mode"], f"{p}.mode", scn.object,
+                              {x.name for x in scn.surfaces}, {x.name for x in scn.corners})
+    except ScenarioError as exc:
+        raise PlanFormatError(str(exc)) from None
+    if not isinstance(seg["steps"], list) or not seg["steps"]:
+        raise PlanFormatError(f"{p}.steps: expected a non-empty list")
+    return Segment(mode, tuple(_step_from_dict(s, f"{p}.steps[{j}]")
+                               for j, s in enumerate(seg["steps"])))
+
+
+def _with_gripper_world(segments: list[Segment], start: Any) -> tuple[list[Segment], Vec2 | None]:
+    """Fill ``gripper_world`` from the running sum of the deltas when no step has it (files of
+    other tools); a plan where only some steps have it is refused."""
+    missing = [math.isnan(s.gripper_world[0]) for seg in segments for s in seg.steps]
+    if not any(missing):
+        return segments, None
+    if not all(missing):
+        i, j = _step_index(segments, missing.index(True))
+        raise PlanFormatError(f"segments[{i}].steps[{j}].gripper_world: missing while other "
+                              "steps have it (give it on every step or on none)")
+    gw = start.get("gripper_world") if isinstance(start, dict) else None
+    p0 = np.array(_pair("start.gripper_world", gw)) if gw is not None else np.zeros(2)
+    rebuilt = []
+    for seg in segments:
+        ss = []
+        for s in seg.steps:
+            ss.append(PlanStep(s.angle, s.grasp, s.gripper_delta, s.cone,
+                               (float(p0[0]), float(p0[1]))))
+            p0 = p0 + np.array(s.gripper_delta)
+        rebuilt.append(Segment(seg.mode, tuple(ss)))
+    return rebuilt, (float(p0[0]), float(p0[1]))
+
+
 def plan_from_dict(d: Any) -> Plan:
-    """Validate a plan dict (format, version, units, finite numbers) and build the value."""
+    """Validate a plan dict (format, version, keys, units, finite numbers, the embedded
+    scenario) and build the value; :class:`PlanFormatError` names the key at fault."""
     if not isinstance(d, dict):
         raise PlanFormatError("plan: expected a JSON object")
     if d.get("format") != FORMAT:
@@ -238,11 +292,12 @@ def plan_from_dict(d: Any) -> Plan:
     if d.get("version") != VERSION:
         raise PlanFormatError(f"version: this rrt-inhand reads plan version {VERSION}, "
                               f"the file is version {d.get('version')!r}")
+    _known(d, "", _PLAN_KEYS)
     for k in ("scenario", "robust", "segments", "final"):
         if k not in d:
             raise PlanFormatError(f"{k}: missing key")
     try:
-        scn = Scenario.from_dict(d["scenario"])
+        scn = scenario_from_dict(d["scenario"])
     except ScenarioError as exc:
         raise PlanFormatError(f"scenario.{exc}") from None
     if not isinstance(d["robust"], bool):
@@ -250,62 +305,19 @@ def plan_from_dict(d: Any) -> Plan:
     segs_raw = d["segments"]
     if not isinstance(segs_raw, list) or not segs_raw:
         raise PlanFormatError("segments: expected a non-empty list")
-    segments = []
-    for i, seg in enumerate(segs_raw):
-        p = f"segments[{i}]"
-        if not isinstance(seg, dict) or "mode" not in seg or "steps" not in seg:
-            raise PlanFormatError(f"{p}: expected {{mode, steps}}")
-        try:
-            mode = ContactMode.from_dict(seg["mode"], f"{p}.mode")
-            scn.check_mode(mode, f"{p}.mode")
-        except ScenarioError as exc:
-            raise PlanFormatError(str(exc)) from None
-        if not isinstance(seg["steps"], list) or not seg["steps"]:
-            raise PlanFormatError(f"{p}.steps: expected a non-empty list")
-        steps = []
-        for j, s in enumerate(seg["steps"]):
-            q = f"{p}.steps[{j}]"
-            if not isinstance(s, dict):
-                raise PlanFormatError(f"{q}: expected an object")
-            for k in ("angle", "grasp", "gripper_delta", "cone"):
-                if k not in s:
-                    raise PlanFormatError(f"{q}.{k}: missing key")
-            cone = _pair(f"{q}.cone", s["cone"])
-            if cone[1] < cone[0] or abs(cone[0]) > math.pi + 1e-9:
-                raise PlanFormatError(f"{q}.cone: expected [lo, hi] in radians, lo in (-pi, pi], "
-                                      f"hi >= lo, got {s['cone']!r}")
-            angle = _num(f"{q}.angle", s["angle"])
-            if abs(angle) > 4 * math.pi:
-                raise PlanFormatError(f"{q}.angle: {angle!r} is not an angle in radians")
-            gw = _pair(f"{q}.gripper_world", s["gripper_world"]) if "gripper_world" in s else None
-            steps.append(PlanStep(angle, _pair(f"{q}.grasp", s["grasp"]),
-                                  _pair(f"{q}.gripper_delta", s["gripper_delta"]), cone,
-                                  gw if gw is not None else (math.nan, math.nan)))
-        segments.append(Segment(mode, tuple(steps)))
+    segments = [_segment_from_dict(seg, f"segments[{i}]", scn) for i, seg in enumerate(segs_raw)]
     fin = d["final"]
     if not isinstance(fin, dict) or "angle" not in fin or "grasp" not in fin:
         raise PlanFormatError("final: expected {angle, grasp}")
+    _known(fin, "final", _POINT_KEYS)
     steps_all = [s for seg in segments for s in seg.steps]
     # consecutive steps are small (<= 1 deg) by the format
     angles = [s.angle for s in steps_all] + [_num("final.angle", fin["angle"])]
     if np.any(np.abs(np.diff(angles)) > math.radians(1.0) + 1e-9):
         raise PlanFormatError("segments: a step rotates the object by more than 1 deg "
                               "(angles must be radians)")
-    if any(math.isnan(s.gripper_world[0]) for s in steps_all):
-        # files from other tools may omit gripper_world: integrate the deltas from the start
-        start = d.get("start", {}).get("gripper_world")
-        p0 = np.array(_pair("start.gripper_world", start)) if start is not None else np.zeros(2)
-        rebuilt = []
-        for seg in segments:
-            ss = []
-            for s in seg.steps:
-                ss.append(PlanStep(s.angle, s.grasp, s.gripper_delta, s.cone,
-                                   (float(p0[0]), float(p0[1]))))
-                p0 = p0 + np.array(s.gripper_delta)
-            rebuilt.append(Segment(seg.mode, tuple(ss)))
-        segments = rebuilt
-        fin_gw = (float(p0[0]), float(p0[1]))
-    else:
+    segments, fin_gw = _with_gripper_world(segments, d.get("start"))
+    if fin_gw is None:
         last = steps_all[-1]
         fin_gw = _pair("final.gripper_world", fin["gripper_world"]) if "gripper_world" in fin \
             else (last.gripper_world[0] + last.gripper_delta[0],
@@ -315,22 +327,15 @@ def plan_from_dict(d: Any) -> Plan:
     return Plan(scn, d["robust"], tuple(segments), final, stats if isinstance(stats, dict) else {})
 
 
-def read_json_file(path: str | Path, what: str = "plan"):
-    """The JSON value in a file; :class:`PlanFormatError` naming the file when it is missing,
-    unreadable or not JSON (``what`` names the kind of file in the message)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise PlanFormatError(f"{p}: no such {what} file") from None
-    except (IsADirectoryError, UnicodeDecodeError) as exc:
-        raise PlanFormatError(f"{p}: not a readable {what} file ({exc.__class__.__name__})") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlanFormatError(f"{p}: not valid JSON ({exc})") from None
+def _step_index(segments, k: int) -> tuple[int, int]:
+    """(segment, step) of the ``k``-th step over all segments."""
+    for i, seg in enumerate(segments):
+        if k < len(seg.steps):
+            return i, k
+        k -= len(seg.steps)
+    raise IndexError(k)
 
 
 def load_plan(path: str | Path) -> Plan:
     """Read and validate a plan JSON file; raises :class:`PlanFormatError` with the key at fault."""
-    return plan_from_dict(read_json_file(path, "plan"))
+    return plan_from_dict(read_json_file(path, "plan", PlanFormatError))

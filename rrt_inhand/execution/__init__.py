@@ -3,7 +3,7 @@ server and the executor loop with its report (``ARCHITECTURE.md``, Executor)."""
 
 from __future__ import annotations
 
-from rrt_inhand.executor.driver import (
+from rrt_inhand.execution.driver import (
     Driver,
     KinematicDriver,
     Limits,
@@ -13,13 +13,13 @@ from rrt_inhand.executor.driver import (
     Setpoint,
     StartPose,
 )
-from rrt_inhand.executor.execute import (
+from rrt_inhand.execution.execute import (
     ContactReport,
     ExecutionProgress,
     ExecutionReport,
     execute,
 )
-from rrt_inhand.executor.trajectory import (
+from rrt_inhand.execution.trajectory import (
     Trajectory,
     plan_waypoints,
     time_parameterise,
@@ -49,17 +49,17 @@ __all__ = [
 
 def open_driver(spec: str, **options) -> Driver:
     """A driver from a short spec: ``"sim"`` (MuJoCo; ``options`` are
-    :class:`~rrt_inhand.executor.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
+    :class:`~rrt_inhand.execution.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
     robot) or ``"tcp://HOST:PORT"`` (``options`` go to
-    :class:`~rrt_inhand.executor.tcp.TcpDriver`). :class:`ValueError` for anything else."""
+    :class:`~rrt_inhand.execution.tcp.TcpDriver`). :class:`ValueError` for anything else."""
     if spec == "sim":
-        from rrt_inhand.executor.sim import SimDriver, SimOptions
+        from rrt_inhand.execution.sim import SimDriver, SimOptions
 
         return SimDriver(SimOptions(**options))
     if spec == "kinematic":
         return KinematicDriver(**options)
     if spec.startswith("tcp://"):
-        from rrt_inhand.executor.tcp import TcpDriver
+        from rrt_inhand.execution.tcp import TcpDriver
 
         return TcpDriver(spec, **options)
     raise ValueError(f"robot must be 'sim', 'kinematic' or 'tcp://HOST:PORT', got {spec!r}")

@@ -13,10 +13,9 @@ import time
 from dataclasses import dataclass
 
 from contact_modes.kinematics import ArcSolver, State, step
-
-from .errors import NoPlanFound
-from .plan import Plan
-from .problem import PlanningProblem
+from rrt_inhand.errors import NoPlanFound
+from rrt_inhand.formats.plan import Plan
+from rrt_inhand.planning.problem import PlanningProblem
 
 
 @dataclass(frozen=True)

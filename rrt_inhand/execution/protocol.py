@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 
 from rrt_inhand.errors import RobotError
-from rrt_inhand.executor.driver import Limits, RobotState, Setpoint, StartPose
+from rrt_inhand.execution.driver import Limits, RobotState, Setpoint, StartPose
 
 __all__ = [
     "CLIENT_TYPES",

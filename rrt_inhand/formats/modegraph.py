@@ -20,10 +20,10 @@ from pathlib import Path
 
 import networkx as nx
 
-from contact_modes import ContactMode, ScenarioError
-
-from .errors import PlanFormatError
-from .plan import atomic_write
+from contact_modes import ContactMode
+from rrt_inhand.errors import PlanFormatError, ScenarioError
+from rrt_inhand.formats.files import atomic_write
+from rrt_inhand.formats.scenario import mode_from_dict
 
 FORMAT = "rrt-inhand-modegraph"
 VERSION = 1
@@ -51,7 +51,7 @@ def _state_dict(state, reason: str | None = None) -> dict:
 
 
 def _node_key(mode_dict: dict) -> tuple:
-    return ContactMode.from_dict(mode_dict).key
+    return mode_from_dict(mode_dict).key
 
 
 class ModeGraph:
@@ -89,11 +89,11 @@ class ModeGraph:
 
     # -- reading -------------------------------------------------------------------------------
     def modes(self) -> list[ContactMode]:
-        return [ContactMode.from_dict(d["mode"]) for _, d in self.graph.nodes(data=True)]
+        return [mode_from_dict(d["mode"]) for _, d in self.graph.nodes(data=True)]
 
     def transitions(self) -> list[tuple[ContactMode, ContactMode, dict]]:
         n = self.graph.nodes
-        return [(ContactMode.from_dict(n[u]["mode"]), ContactMode.from_dict(n[v]["mode"]), d)
+        return [(mode_from_dict(n[u]["mode"]), mode_from_dict(n[v]["mode"]), d)
                 for u, v, d in self.graph.edges(data=True)]
 
     def path_labels(self, source: ContactMode, target: ContactMode) -> list[str]:

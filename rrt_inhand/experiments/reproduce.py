@@ -19,24 +19,23 @@ import numpy as np
 from contact_modes import ContactMode, Scenario, VertexContact, motion_cone
 from contact_modes.cones import ConeOracle, uncertainty_dims
 from contact_modes.kinematics import initial_state
-
-from .errors import NoPlanFound
-from .greedy import GreedyPlanner
-from .plan import FORMAT, VERSION, Plan, atomic_write
-from .problem import PlanningProblem
-from .scenario_io import load_scenario
+from rrt_inhand.errors import NoPlanFound
+from rrt_inhand.formats.plan import FORMAT, VERSION, Plan, atomic_write
+from rrt_inhand.formats.scenario import load_scenario, scenario_to_dict
+from rrt_inhand.planning.greedy import GreedyPlanner
+from rrt_inhand.planning.problem import PlanningProblem
 
 Progress = Callable[[str], None]
 
 
 def _sim(**options):
-    from .executor import open_driver
+    from rrt_inhand.execution import open_driver
 
     return open_driver("sim", **options)
 
 
 def _execute(plan_dict: dict, trajectory=None, stop_on_mode_broken: bool = True, **sim_options):
-    from .executor import execute
+    from rrt_inhand.execution import execute
 
     driver = _sim(**sim_options)
     try:
@@ -53,7 +52,7 @@ def probe_plan(scn: Scenario, angle: float, direction: float, distance: float = 
     p0 = st.gripper
     d = distance * np.array([math.cos(direction), math.sin(direction)])
     g = list(st.grasp)
-    return {"format": FORMAT, "version": VERSION, "scenario": scn.to_dict(), "robust": False,
+    return {"format": FORMAT, "version": VERSION, "scenario": scenario_to_dict(scn), "robust": False,
             "start": {"angle": angle, "grasp": g, "gripper_world": p0.tolist()},
             "segments": [{"mode": scn.mode.to_dict(), "steps": [
                 {"angle": angle, "grasp": g, "gripper_delta": d.tolist(), "cone": [0.0, 0.0],

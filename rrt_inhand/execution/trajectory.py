@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rrt_inhand.executor.inputs import PlanSpec
+from rrt_inhand.execution.inputs import PlanSpec
 
 __all__ = ["Trajectory", "plan_waypoints", "time_parameterise", "trajectory_from_plan"]
 
@@ -127,7 +127,7 @@ def trajectory_from_plan(
                              max_accel=max_accel, corner_share=corner_share)
 
 
-def time_parameterise(
+def time_parameterise(  # noqa: C901 - to split
     waypoints: np.ndarray,
     *,
     rate_hz: float = 250.0,

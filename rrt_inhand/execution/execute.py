@@ -33,10 +33,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from contact_modes import Scenario
 from rrt_inhand.errors import PlanFormatError, RobotError
-from rrt_inhand.executor.driver import Driver, RobotState, Setpoint, StartPose
-from rrt_inhand.executor.inputs import ContactSpec, PlanSpec, ScenarioSpec, rot
-from rrt_inhand.executor.trajectory import Trajectory, time_parameterise
+from rrt_inhand.execution.driver import Driver, RobotState, Setpoint, StartPose
+from rrt_inhand.execution.inputs import ContactSpec, PlanSpec, as_scenario, rot
+from rrt_inhand.execution.trajectory import Trajectory, time_parameterise
 
 __all__ = [
     "ContactReport",
@@ -136,7 +137,7 @@ class ExecutionReport:
 class _ContactTracker:
     """Gap and slip of one contact over one segment (see the module docstring)."""
 
-    def __init__(self, c: ContactSpec, segment: int, sc: ScenarioSpec) -> None:
+    def __init__(self, c: ContactSpec, segment: int, sc: Scenario) -> None:
         self.c = c
         self.segment = segment
         self.sc = sc
@@ -151,7 +152,7 @@ class _ContactTracker:
     def _coords(self, angle: float, p_obj: np.ndarray) -> tuple[float, float]:
         """(gap, tangential coordinate) of the contact at an object pose."""
         R = rot(angle)
-        verts = self.sc.vertices
+        verts = self.sc.object.vertices_array
         if self.c.kind == "vertex":
             s = self.sc.surface(self.c.surface)
             x = p_obj + R @ verts[self.c.vertex % len(verts)]
@@ -235,7 +236,7 @@ def _check_limits(traj: Trajectory, driver: Driver) -> None:
                          f"workspace {lim.workspace}")
 
 
-def execute(
+def execute(  # noqa: C901 - to split
     plan: Mapping | PlanSpec,
     scenario: Mapping | None,
     driver: Driver,
@@ -263,16 +264,13 @@ def execute(
     ``ScenarioError`` on bad inputs.
     """
     if not isinstance(plan, Mapping | PlanSpec) and hasattr(plan, "to_dict"):
-        plan = plan.to_dict()  # a rrt_inhand.plan.Plan
-    if scenario is not None and not isinstance(scenario, Mapping) and hasattr(scenario,
-                                                                              "to_dict"):
-        scenario = scenario.to_dict()  # a contact_modes Scenario
+        plan = plan.to_dict()  # a rrt_inhand.formats.plan.Plan
     spec = plan if isinstance(plan, PlanSpec) else PlanSpec.from_dict(plan)
     if scenario is None:
         if isinstance(plan, PlanSpec) or "scenario" not in plan:
             raise PlanFormatError("no scenario given and the plan carries none")
         scenario = plan["scenario"]
-    sc = ScenarioSpec.from_dict(scenario)
+    sc = as_scenario(scenario)
     poses = spec.poses
     traj = trajectory or time_parameterise(
         np.asarray([p.gripper_world for p in poses]), rate_hz=rate_hz, max_speed=max_speed,

@@ -16,8 +16,8 @@ from collections.abc import Mapping
 from urllib.parse import urlsplit
 
 from rrt_inhand.errors import RobotError
-from rrt_inhand.executor import protocol as P
-from rrt_inhand.executor.driver import Limits, RobotState, Setpoint, StartPose
+from rrt_inhand.execution import protocol as P
+from rrt_inhand.execution.driver import Limits, RobotState, Setpoint, StartPose
 
 __all__ = ["TcpDriver", "parse_url"]
 

@@ -3,13 +3,13 @@
 It serves one client at a time on a loopback address and moves a backend:
 
 - ``kinematic``: an ideal robot, the gripper is at the last applied setpoint;
-- ``sim``: the MuJoCo robot of :mod:`rrt_inhand.executor.sim`, stepped in real time (the
+- ``sim``: the MuJoCo robot of :mod:`rrt_inhand.execution.sim`, stepped in real time (the
   client's hello must carry the scenario; its ``sim`` object may set the :class:`SimOptions`
   fields ``true_grasp``, ``true_com``, ``true_mass``, ``true_friction``, ``timestep``,
   ``preload_force``).
 
 Safety is enforced here, not trusted to the client: every setpoint passes
-:class:`~rrt_inhand.executor.driver.LimitGuard` (sequence, time order, workspace box, speed,
+:class:`~rrt_inhand.execution.driver.LimitGuard` (sequence, time order, workspace box, speed,
 acceleration, start offset) and must not run ahead of the wall clock by more than
 ``lead_tolerance_s``; a watchdog stops motion when setpoints stop arriving for
 ``watchdog_s`` while streaming, and the session ends when the client is silent for
@@ -17,7 +17,7 @@ acceleration, start offset) and must not run ahead of the wall clock by more tha
 session; the rejected setpoint is never applied. ``log_path`` (JSON lines) records every
 applied setpoint, fault and stop.
 
-Run it with ``python -m rrt_inhand.executor.server --backend kinematic --port 0`` (the CLI's
+Run it with ``python -m rrt_inhand.execution.server --backend kinematic --port 0`` (the CLI's
 ``rrt-inhand robot-server`` calls :func:`main`).
 """
 
@@ -39,8 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from rrt_inhand.errors import RobotError, RrtInhandError
-from rrt_inhand.executor import protocol as P
-from rrt_inhand.executor.driver import (
+from rrt_inhand.execution import protocol as P
+from rrt_inhand.execution.driver import (
     LimitGuard,
     Limits,
     LimitViolation,
@@ -106,7 +106,7 @@ class _SimBackend:
         self.lag = 0.0  # s, how far physics trails the wall clock at worst
 
     def reset(self, scenario: Mapping | None, start: StartPose, sim: Mapping) -> None:
-        from rrt_inhand.executor.sim import SimDriver, SimOptions
+        from rrt_inhand.execution.sim import SimDriver, SimOptions
 
         if scenario is None:
             raise RobotError("the sim backend needs the scenario in the hello")
@@ -279,7 +279,7 @@ class RobotServer:
         except OSError as exc:
             raise _SessionEnd(f"send failed: {exc}") from None
 
-    def _session(self, conn: socket.socket, peer) -> None:
+    def _session(self, conn: socket.socket, peer) -> None:  # noqa: C901 - to split
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn.settimeout(1.0)
         self._log.write("session", peer=list(peer[:2]))

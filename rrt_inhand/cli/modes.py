@@ -10,8 +10,7 @@ from __future__ import annotations
 import json
 import math
 
-from contact_modes.enumerate import active_contacts, classify_modes, mode_cone
-from contact_modes.kinematics import solve_origin
+from rrt_inhand.cli._args import add_state_options, bounded, length_m
 
 
 def _entry(cone, reason: str | None = None) -> dict:
@@ -29,8 +28,13 @@ def modes_query(scn, angle_deg: float | None = None, grasp=None, origin=None, to
     """The ``modes`` command's JSON object: the configuration, its active contacts and the
     candidate modes with nominal (and, with uncertainty, robust) cones in degrees. Only
     nominally feasible modes unless ``include_infeasible``."""
+    from contact_modes.enumerate import active_contacts, classify_modes, mode_cone
+    from contact_modes.kinematics import solve_origin
+    from rrt_inhand.formats.scenario import check_state
+
     a = math.radians(angle_deg) if angle_deg is not None else scn.task.start_angle
     g = scn.grasp.position if grasp is None else (float(grasp[0]), float(grasp[1]))
+    check_state(scn, g)
     o = solve_origin(scn, a, scn.mode) if origin is None else origin
     config = (a, g, (float(o[0]), float(o[1])))
     active = active_contacts(scn, config, tol)
@@ -49,8 +53,8 @@ def modes_query(scn, angle_deg: float | None = None, grasp=None, origin=None, to
             "active": [c.to_dict() for c in active], "modes": modes}
 
 
-def cmd_modes(args) -> int:
-    from .scenario_io import load_scenario
+def run(args) -> int:
+    from rrt_inhand.formats.scenario import load_scenario
 
     scn = load_scenario(args.scenario)
     q = modes_query(scn, args.angle_deg, args.grasp, args.origin, args.tol, args.all)
@@ -80,16 +84,15 @@ def cmd_modes(args) -> int:
     return 0
 
 
-def register_modes(sub) -> None:
-    """Add the ``modes`` sub-command to the ``rrt-inhand`` parser (cli_ext.EXTENSIONS entry)."""
+def register(sub) -> None:
+    """Add the ``modes`` sub-command to the ``rrt-inhand`` parser ."""
     s = sub.add_parser("modes", help="feasible contact modes at one configuration, with cones")
     s.add_argument("scenario", help="scenario .toml file or built-in name")
-    s.add_argument("--angle-deg", type=float, default=None, help="object angle (deg)")
-    s.add_argument("--grasp", type=float, nargs=2, metavar=("X", "Y"), default=None,
-                   help="in-hand grasp centre, object frame (m)")
-    s.add_argument("--origin", type=float, nargs=2, metavar=("X", "Y"), default=None,
+    add_state_options(s)
+    s.add_argument("--origin", type=length_m, nargs=2, metavar=("X", "Y"), default=None,
                    help="object-frame origin in the world (m); default: placed by [mode]")
-    s.add_argument("--tol", type=float, default=1e-6, help="contact distance tolerance (m)")
+    s.add_argument("--tol", type=bounded(0.0, 0.01, lo_open=True, what=" m"), default=1e-6,
+                   help="contact distance tolerance (m)")
     s.add_argument("--all", action="store_true", help="also list infeasible modes and why")
     s.add_argument("--json", action="store_true", help="print the JSON object")
-    s.set_defaults(func=cmd_modes)
+    s.set_defaults(func=run)

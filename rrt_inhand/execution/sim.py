@@ -43,15 +43,16 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from contact_modes import Scenario
 from rrt_inhand.errors import RobotError, ScenarioError
-from rrt_inhand.executor.driver import (
+from rrt_inhand.execution.driver import (
     Limits,
     ObjectObservation,
     RobotState,
     Setpoint,
     StartPose,
 )
-from rrt_inhand.executor.inputs import ScenarioSpec, rot
+from rrt_inhand.execution.inputs import as_scenario, rot
 
 __all__ = ["SimDriver", "SimOptions", "SimWorld", "build_mjcf", "limit_surface_value"]
 
@@ -170,13 +171,13 @@ def _nearest_face(v: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndar
     return n_best, e_best, best
 
 
-def build_mjcf(scenario: Mapping | ScenarioSpec, start: StartPose,
+def build_mjcf(scenario: Mapping | Scenario, start: StartPose,
                options: SimOptions | None = None) -> str:
     """The MJCF model (a string) of ``scenario`` with the object at the planned ``start`` pose
     and the palm at the (true) grasp. See the module docstring for the model."""
     opt = options or SimOptions()
-    sc = scenario if isinstance(scenario, ScenarioSpec) else ScenarioSpec.from_dict(scenario)
-    verts = sc.vertices
+    sc = as_scenario(scenario)
+    verts = sc.object.vertices_array
     e = np.roll(verts, -1, axis=0) - verts
     cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
     if np.any(cross <= 0):
@@ -187,9 +188,9 @@ def build_mjcf(scenario: Mapping | ScenarioSpec, start: StartPose,
     unknown = sorted(set(mu) - known)
     if unknown:
         raise ScenarioError("true_friction", unknown, f"names among {sorted(known)}")
-    mu_g = float(mu.get("grasp", sc.grasp_friction))
-    mass = float(opt.true_mass if opt.true_mass is not None else sc.mass)
-    com = np.asarray(opt.true_com if opt.true_com is not None else sc.com, dtype=float)
+    mu_g = float(mu.get("grasp", sc.grasp.friction))
+    mass = float(opt.true_mass if opt.true_mass is not None else sc.object.mass)
+    com = np.asarray(opt.true_com if opt.true_com is not None else sc.object.com, dtype=float)
     grasp_plan = np.asarray(start.grasp, dtype=float)
     grasp_true = np.asarray(opt.true_grasp if opt.true_grasp is not None else start.grasp)
     R = rot(start.angle)
@@ -225,11 +226,7 @@ def build_mjcf(scenario: Mapping | ScenarioSpec, start: StartPose,
         f = float(mu.get(s.name, s.friction))
         pairs.append(f'<pair geom1="object" geom2={quoteattr(name)} condim="3" '
                      f'friction="{_fmt(f, f, 0, 0, 0)}" {solref}/>')
-    rotation = "cw"
-    mode = scenario.get("mode") if isinstance(scenario, Mapping) else None
-    if isinstance(mode, Mapping) and mode.get("rotation") in ("cw", "ccw"):
-        rotation = mode["rotation"]
-    sigma = 1.0 if rotation == "cw" else -1.0
+    sigma = 1.0 if sc.mode.rotation == "cw" else -1.0
     for c in sc.corners:
         name = f"corner:{c.name}"
         pc = np.asarray(c.point)
@@ -249,8 +246,8 @@ def build_mjcf(scenario: Mapping | ScenarioSpec, start: StartPose,
                      f'friction="{_fmt(f, f, 0, 0, 0)}" {solref}/>')
 
     fingers, actuators = [], []
-    torsion = sc.kappa * mu_g
-    for i in range(sc.fingers):
+    torsion = sc.grasp.kappa * mu_g
+    for i in range(sc.grasp.fingers):
         sign = 1.0 if i == 0 else -1.0
         z = sign * (half_d + opt.pad_radius)
         fingers.append(
@@ -307,12 +304,11 @@ class SimWorld:
     offset. ``p_palm0`` is the palm's initial world position.
     """
 
-    def __init__(self, scenario: Mapping | ScenarioSpec, start: StartPose,
+    def __init__(self, scenario: Mapping | Scenario, start: StartPose,
                  options: SimOptions | None = None) -> None:
         mj = _mujoco()
         self.options = options or SimOptions()
-        self.spec = (scenario if isinstance(scenario, ScenarioSpec)
-                     else ScenarioSpec.from_dict(scenario))
+        self.spec = as_scenario(scenario)
         self.start = start
         self.mjcf = build_mjcf(self.spec, start, self.options)
         try:
@@ -327,12 +323,12 @@ class SimWorld:
         self._obj_geom = m.geom("object").id
         self._env_geoms = {m.geom(f"surface:{s.name}").id: s.name for s in self.spec.surfaces}
         self._env_geoms.update({m.geom(f"corner:{c.name}").id: c.name for c in self.spec.corners})
-        self._pad_geoms = {m.geom(f"pad{i}").id for i in range(self.spec.fingers)}
+        self._pad_geoms = {m.geom(f"pad{i}").id for i in range(self.spec.grasp.fingers)}
         self._qadr = {j: m.joint(j).qposadr[0] for j in ("object_x", "object_y", "object_rz",
                                                          "palm_x", "palm_y")}
         self._dadr = {j: m.joint(j).dofadr[0] for j in ("palm_x", "palm_y")}
         self._act = {a: m.actuator(a).id for a in ("palm_x", "palm_y", "palm_vx", "palm_vy")}
-        self._grip = [m.actuator(f"grip{i}").id for i in range(self.spec.fingers)]
+        self._grip = [m.actuator(f"grip{i}").id for i in range(self.spec.grasp.fingers)]
         self.p_palm0 = np.array(m.body("palm").pos[:2], dtype=float)
         self._target = self.p_palm0.copy()
         self._target_v = np.zeros(2)
@@ -345,7 +341,7 @@ class SimWorld:
     def set_grip(self, on: bool) -> None:
         """Press each finger with ``N_g`` (on) or release (off)."""
         for i, a in enumerate(self._grip):
-            self.data.ctrl[a] = (-1.0 if i == 0 else 1.0) * self.spec.grasp_force * float(on)
+            self.data.ctrl[a] = (-1.0 if i == 0 else 1.0) * self.spec.grasp.force * float(on)
 
     @property
     def target(self) -> np.ndarray:
@@ -481,7 +477,7 @@ class SimWorld:
 
 
 class SimDriver:
-    """The MuJoCo robot as a :class:`~rrt_inhand.executor.driver.Driver` (not real time).
+    """The MuJoCo robot as a :class:`~rrt_inhand.execution.driver.Driver` (not real time).
 
     ``connect`` builds the world from the scenario at the start pose, lets it settle under the
     grip for ``settle_time``, then pre-loads: the palm presses the object into the
@@ -545,14 +541,14 @@ class SimDriver:
         out = []
         for s in w.spec.surfaces:
             n, q = np.asarray(s.normal), np.asarray(s.point)
-            for v in w.spec.vertices:
+            for v in w.spec.object.vertices_array:
                 x = p + R @ v
                 if abs(float(n @ (x - q))) < 1e-4:
                     out.append((x, n, float(mu.get(s.name, s.friction))))
         for c in w.spec.corners:
             pc = np.asarray(c.point)
             local = R.T @ (pc - p)
-            n_obj, _, dist = _nearest_face(w.spec.vertices, local)
+            n_obj, _, dist = _nearest_face(w.spec.object.vertices_array, local)
             if dist < 1e-4:
                 out.append((pc, R @ n_obj, float(mu.get(c.name, c.friction))))
         return out
@@ -561,7 +557,7 @@ class SimDriver:
         """Press the gripper into the environment (see :class:`SimDriver`)."""
         opt = self.options
         target = (opt.preload_force if opt.preload_force is not None
-                  else 0.85 * w.spec.grasp_limit_force)
+                  else 0.85 * w.spec.grasp.limit_force)
         contacts = self._contacts()
         self.preload_reached = w.env_normal_force()
         self.preload_stop = "none"

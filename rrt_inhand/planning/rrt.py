@@ -6,34 +6,29 @@ single sliding contact) and the ``along`` coordinate of each corner contact (m).
 planning cone (robust by default, nominal with ``--naive``) is non-empty, the grasp centre is
 on the object (and inside ``task.grasp_region``) and no vertex penetrates a surface except the
 mode's contacts. Controls are ``u`` in ``[0, 1]`` mapped into the cone at every increment's own
-start state (see :mod:`rrt_inhand.ompl_backend`), biased towards the cone's least-slip edge so
+start state (see :mod:`rrt_inhand.planning.ompl_backend`), biased towards the cone's least-slip edge so
 in-hand slip stays small.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
 from contact_modes import ContactMode, CornerContact, ModeError, Scenario, VertexContact
 from contact_modes.guards import step_to_guard
 from contact_modes.kinematics import State, Step, arc_solver, step
-
-from . import ompl_backend as ob
-from .errors import NoPlanFound
-from .greedy import GreedyPlanner
-from .modegraph import ModeGraph
-from .multimode import MultiModePlanner
-from .plan import Plan, atomic_write
-from .problem import PlanningProblem
-
-TREE_FORMAT = "rrt-inhand-tree"
-
+from rrt_inhand.errors import NoPlanFound
+from rrt_inhand.formats.modegraph import ModeGraph
+from rrt_inhand.formats.plan import Plan
+from rrt_inhand.formats.tree import SearchTree
+from rrt_inhand.planning import ompl_backend as ob
+from rrt_inhand.planning.greedy import GreedyPlanner
+from rrt_inhand.planning.multimode import MultiModePlanner
+from rrt_inhand.planning.problem import PlanningProblem
 
 # ------------------------------------------------------------------------------------------
 # state <-> vector
@@ -62,37 +57,6 @@ def x_to_state(x: np.ndarray, scn: Scenario, modes: list[ContactMode]) -> State:
                  ContactMode(mode.rotation, contacts))
 
 
-# ------------------------------------------------------------------------------------------
-# the search tree as a value viz can draw
-# ------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True, eq=False)
-class SearchTree:
-    """The planner's tree. ``vertices`` (N, 3): phi (rad), gx, gy (m); ``edges`` (E, 2) parent,
-    child; ``edge_paths``: per edge the (k+1, 2) world grasp-centre points along it (m);
-    ``edge_controls`` (E, 2): u and increments; ``edge_modes``: mode label per edge;
-    ``solution``: vertex indices of the solution path, start first."""
-
-    vertices: np.ndarray
-    edges: np.ndarray
-    edge_paths: tuple[np.ndarray, ...]
-    edge_controls: np.ndarray
-    edge_modes: tuple[str, ...]
-    solution: tuple[int, ...]
-
-    def to_dict(self) -> dict:
-        return {
-            "format": TREE_FORMAT, "version": 1,
-            "vertices": self.vertices.tolist(), "edges": self.edges.tolist(),
-            "edge_paths": [p.tolist() for p in self.edge_paths],
-            "edge_controls": self.edge_controls.tolist(),
-            "edge_modes": list(self.edge_modes), "solution": list(self.solution),
-        }
-
-    def save(self, path: str | Path) -> None:
-        atomic_write(path, json.dumps(self.to_dict()) + "\n")
-
-
 def _search_tree(tree: ob.Tree, modes: list[ContactMode], solution_states: np.ndarray
                  ) -> SearchTree:
     paths = []
@@ -107,8 +71,8 @@ def _search_tree(tree: ob.Tree, modes: list[ContactMode], solution_states: np.nd
     index = {tuple(v.tolist()): i for i, v in enumerate(tree.vertices)}
     sol = tuple(index[k] for k in (tuple(x.tolist()) for x in solution_states) if k in index)
     labels = tuple(modes[int(tree.vertices[b, -2])].label() for _, b in tree.edges)
-    return SearchTree(tree.vertices[:, :3].copy(), tree.edges.copy(), tuple(paths),
-                      np.column_stack([tree.edge_u, tree.edge_increments]), labels, sol)
+    return SearchTree(tree.vertices[:, :3].copy(), tree.edges.copy(), tuple(paths), labels, sol,
+                      edge_controls=np.column_stack([tree.edge_u, tree.edge_increments]))
 
 
 # ------------------------------------------------------------------------------------------
@@ -154,7 +118,7 @@ class RRTPlanner:
     slip_budget: float | None = None
     name: str = "rrt"
 
-    def solve(self, problem: PlanningProblem, progress=None) -> RRTResult:
+    def solve(self, problem: PlanningProblem, progress=None) -> RRTResult:  # noqa: C901 - to split
         scn = problem.scenario
         start = problem.start_state()
         t = scn.task

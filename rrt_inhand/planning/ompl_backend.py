@@ -43,10 +43,7 @@ on the machine's speed; for reproducible results bound the iterations.
 
 from __future__ import annotations
 
-import atexit
 import math
-import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from contextlib import contextmanager
@@ -75,7 +72,6 @@ __all__ = [
     "ValidFn",
     "plan",
     "replay",
-    "silence_nanobind_leak_report",
 ]
 
 ConeFn = Callable[[np.ndarray], Any]
@@ -989,37 +985,3 @@ def plan(problem: KinoProblem, options: PlannerOptions | None = None) -> PlanRes
         least_margin=best.least_margin,
     )
     return PlanResult(best, tree, stats)
-
-
-# --------------------------------------------------------------------------- exit noise ---
-_LEAK_REPORT_SILENCED = False
-
-
-def _discard_stderr_at_exit() -> None:
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except (OSError, ValueError):
-        pass
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 2)
-    os.close(devnull)
-
-
-def silence_nanobind_leak_report() -> None:
-    """Hide the "nanobind: leaked N instances!" report the OMPL bindings print at exit.
-
-    nanobind writes it to file descriptor 2 during interpreter finalisation when OMPL objects
-    are still alive (e.g. held in globals); it is noise for users, not an error. This registers
-    (once) an ``atexit`` handler that flushes the Python streams and points descriptor 2 at
-    ``os.devnull``. Handlers registered *before* it run after it, so their stderr output is
-    lost too; registering it early (at import of this module) keeps that set small.
-    :func:`plan` itself frees every OMPL object before it returns.
-    """
-    global _LEAK_REPORT_SILENCED
-    if not _LEAK_REPORT_SILENCED:
-        atexit.register(_discard_stderr_at_exit)
-        _LEAK_REPORT_SILENCED = True
-
-
-silence_nanobind_leak_report()
