@@ -12,6 +12,7 @@ __all__ = [
     "NoPlanFound",
     "NotCertified",
     "PlanFormatError",
+    "PlanRefused",
     "RobotError",
     "RrtInhandError",
     "ScenarioError",
@@ -50,6 +51,11 @@ def _short(value: object) -> str:
 
 class PlanFormatError(RrtInhandError):
     """A plan, tree or mode-graph file is malformed, of another format or of another version."""
+
+
+class PlanRefused(PlanFormatError):
+    """The executor's pre-flight check found a plan contradicting itself or its scenario
+    (exit 2); nothing was sent to the robot."""
 
 
 class NoPlanFound(RrtInhandError):
