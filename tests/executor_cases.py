@@ -2,7 +2,11 @@
 
 ``pivot_plan`` integrates the nominal mechanics of MECHANICS.md (sections 3-6) for one sticking
 vertex contact, always choosing the arc point ``psi`` (the environment force's position inside
-its friction cone, 0..pi/2), so its steps lie inside the motion cone with a margin.
+its friction cone, 0..pi/2), so its steps lie inside the motion cone with a margin; it stores
+each step's nominal cone (``contact_modes.motion_cone``) and a task from its start to its end,
+and passes the executor's pre-flight check (its independent integration agrees with the
+check's RK2 step to 1e-7 m). ``lift_plan`` contradicts the mechanics on purpose: execute it
+with ``check=False``.
 """
 
 from __future__ import annotations
@@ -124,6 +128,10 @@ _PLANS: dict = {}
 
 
 def _pivot_plan(scenario, start_deg, goal_deg, frac, step_deg, substeps):
+    from contact_modes import motion_cone
+    from rrt_inhand.formats.scenario import scenario_from_dict
+
+    scn = scenario_from_dict(scenario)
     grasp = np.asarray(scenario["grasp"]["position"], float)
     verts = np.asarray(scenario["object"]["vertices"], float)
     anchor = np.asarray(scenario["surfaces"][0]["point"], float)
@@ -145,11 +153,15 @@ def _pivot_plan(scenario, start_deg, goal_deg, frac, step_deg, substeps):
             grasp = grasp - h * rate(angle - 0.5 * h, g_mid)
             angle -= h
         delta = np.asarray(gw(angle, grasp)) - np.asarray(gw(a0, g0))
+        cone = motion_cone(scn, a0, tuple(g0))  # the step's stored cone (the executor checks it)
         steps.append({"angle": a0, "grasp": g0.tolist(), "gripper_delta": delta.tolist(),
-                      "cone": [0.0, 0.0], "gripper_world": gw(a0, g0)})
+                      "cone": [cone.lo, cone.hi], "gripper_world": gw(a0, g0)})
     start = steps[0]
+    # the plan's own task: from its start to its end (execute() judges the end against it)
+    task = dict(scenario["task"], start_angle_deg=start_deg, goal_angle_deg=goal_deg)
     return {
-        "format": "rrt-inhand-plan", "version": 1, "scenario": scenario, "robust": False,
+        "format": "rrt-inhand-plan", "version": 1, "scenario": dict(scenario, task=task),
+        "robust": False,
         "start": {"angle": start["angle"], "grasp": start["grasp"],
                   "gripper_world": start["gripper_world"]},
         "segments": [{"mode": copy.deepcopy(scenario["mode"]), "steps": steps}],

@@ -67,18 +67,23 @@ def test_execute_on_the_ideal_robot_applies_exactly_the_trajectory():
     seen = []
     report = execute(plan, None, drv, progress=seen.append, progress_every=10)
     tr = trajectory_from_plan(plan)
-    assert isinstance(report, ExecutionReport) and report.outcome == "success"
+    # The ideal robot measures no object: it ran, but nothing about contacts or task is known.
+    assert isinstance(report, ExecutionReport) and report.outcome == "unverified"
+    assert "measures no object" in report.reason and not report.ok
     assert report.setpoints_sent == report.setpoints_total == len(tr) == len(drv.applied)
     assert np.array_equal(np.array([s.p_world_gripper for s in drv.applied]), tr.p)
     assert np.array_equal(np.array([s.t for s in drv.applied]), tr.t)
     assert drv.read_state().stopped
-    # The ideal robot observes no object: no contact numbers, tracking is exact.
+    # No contact numbers, no task numbers; tracking is exact.
     assert report.contacts == () and report.final_angle is None
+    assert report.goal_angle_error is None and report.max_gap is None
     assert report.max_tracking_error == 0.0
     assert [p.index for p in seen] == [*range(0, len(tr), 10), len(tr) - 1]
     assert seen[-1].total == len(tr)
     d = report.to_dict()
-    assert d["outcome"] == "success" and d["contacts"] == [] and '"outcome"' in report.to_json()
+    assert d["outcome"] == "unverified" and d["contacts"] == [] and '"outcome"' in report.to_json()
+    # the pre-flight check ran: pivot_plan's independent integration agrees with RK2
+    assert d["plan_check"]["steps"] == 5 and d["plan_check"]["max_fk_error"] < 1e-6
 
 
 def test_execute_refuses_a_trajectory_beyond_the_robot_limits_before_moving():

@@ -97,7 +97,7 @@ def test_low_true_friction_breaks_the_mode_by_sliding():
 
 
 def test_lifting_breaks_the_mode_by_separation():
-    report = execute(lift_plan(S1, 85.0), None, SimDriver(SimOptions(**FAST)))
+    report = execute(lift_plan(S1, 85.0), None, SimDriver(SimOptions(**FAST)), check=False)
     assert report.outcome == "mode_broken" and "separated" in report.reason
     assert report.max_gap > 5e-4
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -101,12 +101,14 @@ class PlanStep:
 
 @dataclass(frozen=True)
 class PlanSpec:
-    """The plan as the executor reads it: start, steps (flattened over segments), final."""
+    """The plan as the executor reads it: start, steps (flattened over segments), final;
+    ``plan`` is the plan value it was built from (what the pre-flight check reads)."""
 
     start: PlanPose
     steps: tuple[PlanStep, ...]
     final: PlanPose
     robust: bool
+    plan: Plan | None = field(default=None, compare=False, repr=False)
 
     @property
     def poses(self) -> tuple[PlanPose, ...]:
@@ -132,4 +134,5 @@ class PlanSpec:
                                       segment=i, rotation=seg.mode.rotation, contacts=contacts))
         f, s0 = plan.final, plan.start
         return cls(start=PlanPose(s0.angle, s0.grasp, s0.gripper_world), steps=tuple(steps),
-                   final=PlanPose(f.angle, f.grasp, f.gripper_world), robust=plan.robust)
+                   final=PlanPose(f.angle, f.grasp, f.gripper_world), robust=plan.robust,
+                   plan=plan)
