@@ -6,9 +6,11 @@ import math
 import sys
 
 from rrt_inhand.cli._args import (
+    EXIT_INPUT,
     EXIT_MODE_BROKEN,
     EXIT_OK,
     EXIT_ROBOT,
+    EXIT_TASK_MISSED,
     MAX_ACCEL,
     MAX_RATE_HZ,
     MAX_SPEED,
@@ -62,49 +64,55 @@ def _executed_plan_dict(plan, observations) -> dict:
     return d
 
 
-def _true_options(args) -> dict:
+# exit code of each outcome (README "Executing plans"); refused and fault are raised and mapped
+# by rrt_inhand.cli (PlanRefused -> 2, RobotError -> 4)
+EXIT_BY_OUTCOME = {"success": EXIT_OK, "unverified": EXIT_OK, "refused": EXIT_INPUT,
+                   "fault": EXIT_ROBOT, "mode_broken": EXIT_MODE_BROKEN,
+                   "task_missed": EXIT_TASK_MISSED}
+_TRUE_FLAGS = {"true_grasp": "--true-grasp", "true_com": "--true-com",
+               "true_mass": "--true-mass", "true_friction": "--true-friction"}
+
+
+def _parse_friction(items: list[str]) -> dict[str, float]:
     from rrt_inhand.errors import UsageError
 
-    options: dict = {}
+    fr = {}
+    for item in items:
+        name, eq, mu = item.partition("=")
+        try:
+            v = float(mu)
+        except ValueError:
+            v = math.nan
+        if not eq or not name or not math.isfinite(v):
+            raise UsageError(f"--true-friction: expected NAME=MU, got {item!r}")
+        fr[name] = v
+    return fr
+
+
+def _true_options(args, scenario) -> dict:
+    """The simulator's true-value options, checked against the plan's scenario."""
+    from rrt_inhand.errors import UsageError
+    from rrt_inhand.execution.inputs import check_true_values
+
+    given = {k: getattr(args, k) for k in _TRUE_FLAGS if getattr(args, k) is not None}
+    if not given:
+        return {}
     if args.robot != "sim":
-        if any(v is not None for v in (args.true_grasp, args.true_com, args.true_mass,
-                                       args.true_friction)):
-            raise UsageError("--true-grasp/--true-com/--true-mass/--true-friction only apply "
-                             "to --robot sim")
-        return options
-    for key, val in (("true_grasp", args.true_grasp), ("true_com", args.true_com),
-                     ("true_mass", args.true_mass)):
-        if val is not None:
-            options[key] = tuple(val) if isinstance(val, list) else val
-    if args.true_friction:
-        fr = {}
-        for item in args.true_friction:
-            name, _, mu = item.partition("=")
-            try:
-                v = float(mu)
-            except ValueError:
-                raise UsageError(f"--true-friction: expected NAME=MU, got {item!r}") from None
-            if not (math.isfinite(v) and 0.0 <= v <= 10.0):
-                raise UsageError(f"--true-friction {item!r}: expected a friction in [0, 10]")
-            fr[name] = v
-        options["true_friction"] = fr
+        raise UsageError("--true-grasp/--true-com/--true-mass/--true-friction only apply "
+                         "to --robot sim")
+    options = {k: tuple(v) if isinstance(v, list) and k != "true_friction" else v
+               for k, v in given.items()}
+    if "true_friction" in options:
+        options["true_friction"] = _parse_friction(options["true_friction"])
+    try:
+        check_true_values(scenario, **options)
+    except ValueError as exc:
+        key, _, rest = str(exc).partition(": ")
+        raise UsageError(f"{_TRUE_FLAGS.get(key, key)}: {rest}") from None
     return options
 
 
-def run(args) -> int:
-    from rrt_inhand.errors import RobotError, UsageError
-    from rrt_inhand.execution import execute, open_driver
-    from rrt_inhand.formats.files import atomic_write
-    from rrt_inhand.formats.plan import load_plan
-
-    check_distinct([args.report, args.render], [args.plan])
-    plan = load_plan(args.plan)
-    options = _true_options(args)
-    try:
-        driver = open_driver(args.robot, **options)
-    except ValueError as exc:
-        raise UsageError(f"--robot: {exc}") from None
-    observations = []
+def _progress_printer(observations: list):
     tty = sys.stderr.isatty()
 
     def progress(p) -> None:
@@ -118,23 +126,50 @@ def run(args) -> int:
                   f"gap {gap} mm  contact slip {slip} mm", end="" if tty else "\n",
                   file=sys.stderr, flush=True)
 
+    return progress, tty
+
+
+def _write_report(path, report) -> None:
+    from rrt_inhand.formats.files import atomic_write
+
+    if path and report is not None:
+        atomic_write(path, report.to_json() + "\n")
+
+
+def _run_on(args, plan, driver, observations):
+    """Execute on ``driver``; the report (a refusal or fault is written, then re-raised)."""
+    from rrt_inhand.errors import PlanRefused, RobotError
+    from rrt_inhand.execution import execute
+
+    progress, tty = _progress_printer(observations)
     print(f"executing {args.plan} on {args.robot}", file=sys.stderr)
     try:
-        report = execute(plan, None, driver, rate_hz=args.rate, max_speed=args.max_speed,
-                         max_accel=args.max_accel, progress=progress)
-    except RobotError as exc:
-        if tty:
-            print(file=sys.stderr)
-        rep = getattr(exc, "report", None)
-        if args.report and rep is not None:
-            atomic_write(args.report, rep.to_json() + "\n")
+        return execute(plan, None, driver, rate_hz=args.rate, max_speed=args.max_speed,
+                       max_accel=args.max_accel, progress=progress)
+    except (RobotError, PlanRefused) as exc:
+        _write_report(args.report, getattr(exc, "report", None))
         raise
     finally:
+        if tty:
+            print(file=sys.stderr)
         driver.close()
-    if tty:
-        print(file=sys.stderr)
-    if args.report:
-        atomic_write(args.report, report.to_json() + "\n")
+
+
+def run(args) -> int:
+    from rrt_inhand.errors import UsageError
+    from rrt_inhand.execution import open_driver
+    from rrt_inhand.formats.plan import load_plan
+
+    check_distinct([args.report, args.render], [args.plan])
+    plan = load_plan(args.plan)
+    options = _true_options(args, plan.scenario)
+    try:
+        driver = open_driver(args.robot, **options)
+    except ValueError as exc:
+        raise UsageError(f"--robot: {exc}") from None
+    observations: list = []
+    report = _run_on(args, plan, driver, observations)
+    _write_report(args.report, report)
     if args.render:
         if len(observations) < 2:
             raise UsageError("--render: this robot reports no object pose to draw")
@@ -142,9 +177,13 @@ def run(args) -> int:
 
         write_plan_html(args.render, _executed_plan_dict(plan, observations))
     _print_report(report)
-    if report.outcome == "mode_broken":
-        return EXIT_MODE_BROKEN
-    return EXIT_OK if report.ok else EXIT_ROBOT
+    if report.outcome == "unverified":
+        print("rrt-inhand: note: this robot measures no object: the contact mode and the task "
+              "were not verified", file=sys.stderr)
+    elif report.outcome in ("mode_broken", "task_missed"):
+        what = "contact mode broken" if report.outcome == "mode_broken" else "task missed"
+        print(f"rrt-inhand: {what}: {report.reason}", file=sys.stderr)
+    return EXIT_BY_OUTCOME[report.outcome]
 
 
 def _print_report(report) -> None:
@@ -156,8 +195,11 @@ def _print_report(report) -> None:
             ("duration s", f"{report.trajectory_duration:.2f}"),
             ("max contact gap mm", mm(report.max_gap)),
             ("max contact slip mm", mm(report.max_slip)),
-            ("final angle error deg", "-" if report.angle_error is None
-             else f"{math.degrees(report.angle_error):.3f}"),
+            ("final angle vs goal deg", "-" if report.goal_angle_error is None
+             else f"{math.degrees(report.goal_angle_error):+.3f} (tolerance "
+                  f"{math.degrees(report.goal_angle_tolerance):.3f})"),
+            ("final angle vs plan deg", "-" if report.angle_error is None
+             else f"{math.degrees(report.angle_error):+.3f}"),
             ("grasp error vs plan mm", mm(report.grasp_error))]
     for c in report.contacts:
         rows.append((f"contact {c.label}", f"gap {c.max_gap * 1e3:.3f} mm, slip "

@@ -25,6 +25,7 @@ __all__ = [
     "PlanSpec",
     "PlanStep",
     "as_scenario",
+    "check_true_values",
     "rot",
 ]
 
@@ -136,3 +137,44 @@ class PlanSpec:
         return cls(start=PlanPose(s0.angle, s0.grasp, s0.gripper_world), steps=tuple(steps),
                    final=PlanPose(f.angle, f.grasp, f.gripper_world), robust=plan.robust,
                    plan=plan)
+
+
+MAX_TRUE_MASS = 100.0  # kg
+MAX_TRUE_FRICTION = 10.0
+
+
+def check_true_values(scenario: Scenario, *, true_grasp=None, true_com=None, true_mass=None,
+                      true_friction: Mapping[str, float] | None = None) -> None:
+    """Check the simulated object's "true" values against ``scenario`` before a run:
+    ``true_grasp`` and ``true_com`` (object frame, m) on the object (inside its polygon),
+    ``true_mass`` in (0, :data:`MAX_TRUE_MASS`] kg, ``true_friction`` names among ``grasp``
+    and the scenario's surfaces and corners with values in [0, :data:`MAX_TRUE_FRICTION`]
+    (the grasp's above 0). :class:`ValueError` naming the value (``true_grasp: ...``)."""
+    from contact_modes.geometry import point_in_polygon
+
+    verts = scenario.object.vertices_array
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    for name, v in (("true_grasp", true_grasp), ("true_com", true_com)):
+        if v is None:
+            continue
+        p = np.asarray(v, dtype=float)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"{name}: expected two finite numbers (m), got {v!r}")
+        if not point_in_polygon(p, verts):
+            raise ValueError(f"{name}: ({p[0]:g}, {p[1]:g}) m is not on the object (object "
+                             f"frame; the object spans x {lo[0]:g}..{hi[0]:g}, "
+                             f"y {lo[1]:g}..{hi[1]:g} m)")
+    if true_mass is not None and not (isinstance(true_mass, int | float)
+                                      and 0.0 < true_mass <= MAX_TRUE_MASS):
+        raise ValueError(f"true_mass: {true_mass!r} kg is outside (0, {MAX_TRUE_MASS:g}] kg")
+    known = ["grasp"] + [s.name for s in scenario.surfaces] + [c.name for c in scenario.corners]
+    for key, mu in (true_friction or {}).items():
+        if key not in known:
+            raise ValueError(f"true_friction: unknown name {key!r} (expected one of "
+                             f"{', '.join(known)})")
+        floor = 0.0 if key == "grasp" else -math.inf  # a grasp without friction holds nothing
+        if not (isinstance(mu, int | float) and not isinstance(mu, bool) and math.isfinite(mu)
+                and 0.0 <= mu <= MAX_TRUE_FRICTION and mu > floor):
+            span = "(0" if key == "grasp" else "[0"
+            raise ValueError(f"true_friction: {key}={mu!r} is outside {span}, "
+                             f"{MAX_TRUE_FRICTION:g}]")
