@@ -1,9 +1,10 @@
 """A live meshcat viewer: meshcat's ZMQ/web server on 127.0.0.1 in a child process.
 
 meshcat 0.3.2's own ``Visualizer()`` starts the same server but keeps its stdout/stderr pipes
-unread, prints to stdout, and has no working ``close()``. :class:`MeshcatViewer` starts the
-server itself (``python -m meshcat.servers.zmqserver``, in its own session so a terminal's
-Ctrl-C reaches only this process), talks to it over one ZMQ REQ socket with timeouts, and
+unread, prints to stdout, has no working ``close()`` and serves its web page on every
+interface. :class:`MeshcatViewer` starts the server itself (meshcat's
+``meshcat.servers.zmqserver`` main with both sockets on 127.0.0.1 only, in its own session
+so a terminal's Ctrl-C reaches only this process), talks to it over one ZMQ REQ socket with timeouts, and
 :meth:`MeshcatViewer.stop` terminates it (then kills it after a grace period) and waits for it,
 so no process is left behind. The browser page is served from meshcat's bundled files; nothing
 is fetched from the internet.
@@ -29,6 +30,24 @@ from rrt_inhand.errors import RrtInhandError
 from .scene import Scene
 
 _URL_LINE = re.compile(r"^(zmq_url|web_url)=(\S+)$")
+
+HOST = "127.0.0.1"
+# meshcat 0.3.2's server binds its ZMQ socket to tcp://127.0.0.1 (from port 6000) but starts its
+# web server with tornado's ``Application.listen(port)``, whose default address "" means every
+# interface (0.0.0.0 and [::]) although it prints 127.0.0.1. The child runs meshcat's own main()
+# with ``listen`` pinned to loopback.
+_SERVER = f"""
+import tornado.web
+from meshcat.servers import zmqserver
+
+_listen = tornado.web.Application.listen
+
+def _loopback_listen(self, port, address="", **kwargs):
+    return _listen(self, port, address={HOST!r}, **kwargs)
+
+tornado.web.Application.listen = _loopback_listen
+zmqserver.main()
+"""
 
 
 class ViewerError(RrtInhandError):
@@ -59,9 +78,8 @@ class MeshcatViewer:
         """Start the server (if not running) and return the page's URL (http://127.0.0.1:...)."""
         if self._proc is not None:
             return str(self.web_url)
-        # meshcat's server binds 127.0.0.1 by default (ZMQ from port 6000, web from 7000)
         self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"],
+            [sys.executable, "-u", "-c", _SERVER],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             start_new_session=True)
         atexit.register(self.stop)
