@@ -109,7 +109,9 @@ def test_wrong_grasp_estimate_still_runs_and_reports_the_difference():
                      stop_on_mode_broken=False)
     assert report.start_grasp == pytest.approx(true_grasp, abs=2e-5)
     assert report.grasp_error > 2e-3  # the object ends 3 mm off the plan's final grasp
-    assert report.outcome == "success" and abs(report.angle_error) > math.radians(0.3)
+    # the mode holds but the end misses the task (measured: 0.93 deg off, tolerance 0.5 deg)
+    assert report.outcome == "task_missed" and "from the task's goal" in report.reason
+    assert abs(report.goal_angle_error) > report.goal_angle_tolerance == math.radians(0.5)
 
 
 def test_convex_mesh_objects_and_corners_build():
@@ -155,7 +157,9 @@ def test_paper_table_i_robust_plan_holds_where_the_naive_one_slips():
         g = plan.start.grasp
         opts = SimOptions(true_grasp=(g[0] + 0.002, g[1] + 0.002), **FAST)
         results[robust] = execute(plan, scn, SimDriver(opts))
-    assert results[True].outcome == "success" and results[True].max_slip < 1e-4
+    # the robust plan keeps the contact, not the angle: 0.98 deg short of the goal (tolerance
+    # 0.5 deg), so the task is missed although the mode held (Table I judges the slip only)
+    assert results[True].outcome == "task_missed" and results[True].max_slip < 1e-4
     assert results[False].outcome == "mode_broken" and results[False].max_slip > 1e-3
     assert "vertex 0 on table slipped" in results[False].reason
 

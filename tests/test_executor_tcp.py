@@ -111,7 +111,7 @@ def test_end_to_end_setpoints_received_equal_the_trajectory(tmp_path):
         proc.terminate()
         assert proc.wait(timeout=5) == 0
     tr = trajectory_from_plan(plan)
-    assert report.outcome == "success" and report.setpoints_sent == len(tr)
+    assert report.outcome == "unverified" and report.setpoints_sent == len(tr)  # measures no object
     log = read_log(log_path)
     applied = _applied(log)
     assert [e["seq"] for e in applied] == list(range(len(tr)))

@@ -34,12 +34,13 @@ def _sim(**options):
     return open_driver("sim", **options)
 
 
-def _execute(plan_dict: dict, trajectory=None, stop_on_mode_broken: bool = True, **sim_options):
+def _execute(plan_dict: dict, trajectory=None, stop_on_mode_broken: bool = True,
+             check: bool = True, **sim_options):
     from rrt_inhand.execution import execute
 
     driver = _sim(**sim_options)
     try:
-        return execute(plan_dict, None, driver, trajectory=trajectory,
+        return execute(plan_dict, None, driver, trajectory=trajectory, check=check,
                        stop_on_mode_broken=stop_on_mode_broken)
     finally:
         driver.close()
@@ -86,7 +87,7 @@ def section_s1_verification(quick: bool, log: Progress) -> dict:
     trials = []
     for i in range(10):
         d = math.radians(10 * i)
-        rep = _execute(probe_plan(low, a90, d), stop_on_mode_broken=False)
+        rep = _execute(probe_plan(low, a90, d), stop_on_mode_broken=False, check=False)
         row = _contact_row(rep)
         pivot = (row["final_angle_deg"] is not None and abs(row["final_angle_deg"] - 90) > 1.0)
         sticking = (row["max_slip_mm"] or 0.0) < 1.0 and (row["max_gap_mm"] or 0.0) < 0.5
@@ -112,7 +113,8 @@ def section_s2_verification(quick: bool, log: Progress) -> dict:
     feasible = motion_cone(s2, a0) is not None
     trials = []
     for deg in (100, 120, 130, 140, 150, 170):
-        rep = _execute(probe_plan(s2, a0, math.radians(deg)), stop_on_mode_broken=False)
+        rep = _execute(probe_plan(s2, a0, math.radians(deg)), stop_on_mode_broken=False,
+                       check=False)
         row = _contact_row(rep)
         row["direction_deg"] = deg
         row["separated"] = [c["label"] for c in row["contacts"] if c["max_gap_mm"] > 1.0]
