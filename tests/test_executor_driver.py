@@ -157,3 +157,82 @@ def test_protocol_round_trip_and_rejections():
     assert r.feed(b'{"a":1}\n{"b"') == [b'{"a":1}'] and r.feed(b":2}\n") == [b'{"b":2}']
     with pytest.raises(P.ProtocolError, match="no newline"):
         r.feed(b"x" * 17)
+
+
+# -- outcomes and the true values (issue 12) -----------------------------------------------
+def _final(angle_deg: float, grasp=(0.06, 0.01)) -> RobotState:
+    from rrt_inhand.execution import ObjectObservation
+
+    obs = ObjectObservation(angle=math.radians(angle_deg), p_world_obj=(0.0, 0.0), grasp=grasp)
+    return RobotState(seq=10, t=1.0, p_world_gripper=(0.0, 0.0), stopped=True, obj=obs)
+
+
+def test_judge_follows_the_task_tolerances():
+    from contact_modes.scenario import Task
+    from rrt_inhand.execution.execute import judge
+
+    task = Task(start_angle=math.radians(89), goal_angle=math.radians(60))  # 0.5 deg default
+    assert judge(task, _final(60.49), None)[0] == "success"
+    out, why = judge(task, _final(60.92), None)
+    assert out == "task_missed" and "0.920 deg from the task's goal 60.000 deg" in why
+    assert "tolerance 0.500 deg" in why
+    assert judge(task, _final(59.4), None)[0] == "task_missed"
+    # the mode comes first; a robot that measures nothing verifies nothing
+    assert judge(task, _final(70.0), "vertex 0 on table slipped") == (
+        "mode_broken", "vertex 0 on table slipped")
+    out, why = judge(task, None, None)
+    assert out == "unverified" and "measures no object" in why
+    # a goal grasp with its tolerance (m)
+    tg = Task(start_angle=0.0, goal_angle=math.radians(60), goal_grasp=(0.05, 0.01),
+              goal_grasp_tolerance=0.002)
+    assert judge(tg, _final(60.0, (0.0515, 0.01)), None)[0] == "success"
+    out, why = judge(tg, _final(60.0, (0.0525, 0.01)), None)
+    assert out == "task_missed" and "2.500 mm from the task's goal grasp" in why
+
+
+def test_report_outcomes_are_the_documented_ones():
+    from rrt_inhand.cli.execute import EXIT_BY_OUTCOME
+    from rrt_inhand.execution.execute import OUTCOMES
+
+    assert EXIT_BY_OUTCOME == {"success": 0, "unverified": 0, "refused": 2, "fault": 4,
+                               "mode_broken": 5, "task_missed": 6}
+    assert set(OUTCOMES) == set(EXIT_BY_OUTCOME)
+    with pytest.raises(ValueError, match="outcome must be one of"):
+        ExecutionReport(outcome="ok", reason="", setpoints_sent=0, setpoints_total=0,
+                        trajectory_duration=0.0, wall_time=0.0)
+
+
+def test_true_values_are_checked_against_the_scenario():
+    from rrt_inhand.execution.inputs import check_true_values
+    from rrt_inhand.formats.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(S1)  # a 0.2 x 0.082 m peg
+    check_true_values(sc, true_grasp=(0.062, 0.01), true_com=(0.1, 0.04), true_mass=0.1,
+                      true_friction={"table": 0.0, "grasp": 0.4})
+    bad = [({"true_grasp": (5, 5)}, "true_grasp: (5, 5) m is not on the object"),
+           ({"true_grasp": (math.nan, 0.0)}, "true_grasp: expected two finite numbers"),
+           ({"true_com": (0.1, 0.09)}, "true_com: (0.1, 0.09) m is not on the object"),
+           ({"true_mass": -1.0}, "true_mass: -1.0 kg is outside (0, 100] kg"),
+           ({"true_mass": 0.0}, "true_mass: 0.0 kg is outside"),
+           ({"true_friction": {"floor": 0.3}}, "unknown name 'floor' (expected one of grasp, "
+                                               "table)"),
+           ({"true_friction": {"grasp": 0.0}}, "grasp=0.0 is outside (0, 10]"),
+           ({"true_friction": {"table": 11.0}}, "table=11.0 is outside [0, 10]"),
+           ({"true_friction": {"table": "0.3"}}, "table='0.3' is outside")]
+    for kw, words in bad:
+        with pytest.raises(ValueError) as info:
+            check_true_values(sc, **kw)
+        assert words in str(info.value), (kw, str(info.value))
+
+
+def test_open_driver_is_extended_by_one_entry(monkeypatch):
+    import rrt_inhand.execution as ex
+
+    made = []
+    monkeypatch.setitem(ex.SCHEMES, "franka",
+                        (lambda spec, **kw: made.append((spec, kw)) or KinematicDriver(),
+                         "franka://HOST"))
+    assert isinstance(open_driver("franka://192.0.2.7", limits=None), KinematicDriver)
+    assert made == [("franka://192.0.2.7", {"limits": None})]
+    with pytest.raises(ValueError, match="'tcp://HOST:PORT' or 'franka://HOST'"):
+        open_driver("ftp://x")

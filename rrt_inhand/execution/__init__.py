@@ -3,6 +3,8 @@ server and the executor loop with its report (``ARCHITECTURE.md``, Executor)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from rrt_inhand.execution.driver import (
     Driver,
     KinematicDriver,
@@ -27,6 +29,8 @@ from rrt_inhand.execution.trajectory import (
 )
 
 __all__ = [
+    "DRIVERS",
+    "SCHEMES",
     "ContactReport",
     "Driver",
     "ExecutionProgress",
@@ -47,19 +51,45 @@ __all__ = [
 ]
 
 
+def _sim(spec: str, **options) -> Driver:
+    from rrt_inhand.execution.sim import SimDriver, SimOptions
+
+    return SimDriver(SimOptions(**options))
+
+
+def _kinematic(spec: str, **options) -> Driver:
+    return KinematicDriver(**options)
+
+
+def _tcp(spec: str, **options) -> Driver:
+    from rrt_inhand.execution.tcp import TcpDriver
+
+    return TcpDriver(spec, **options)
+
+
+# Robots by name, then by URL scheme (``scheme://...``): (factory(spec, **options), usage).
+# Another robot is one more entry (e.g. "franka": (_franka, "franka://HOST")); factories
+# import their dependencies lazily.
+DRIVERS: dict[str, tuple[Callable[..., Driver], str]] = {
+    "sim": (_sim, "sim"),
+    "kinematic": (_kinematic, "kinematic"),
+}
+SCHEMES: dict[str, tuple[Callable[..., Driver], str]] = {
+    "tcp": (_tcp, "tcp://HOST:PORT"),
+}
+
+
 def open_driver(spec: str, **options) -> Driver:
     """A driver from a short spec: ``"sim"`` (MuJoCo; ``options`` are
     :class:`~rrt_inhand.execution.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
     robot) or ``"tcp://HOST:PORT"`` (``options`` go to
-    :class:`~rrt_inhand.execution.tcp.TcpDriver`). :class:`ValueError` for anything else."""
-    if spec == "sim":
-        from rrt_inhand.execution.sim import SimDriver, SimOptions
-
-        return SimDriver(SimOptions(**options))
-    if spec == "kinematic":
-        return KinematicDriver(**options)
-    if spec.startswith("tcp://"):
-        from rrt_inhand.execution.tcp import TcpDriver
-
-        return TcpDriver(spec, **options)
-    raise ValueError(f"robot must be 'sim', 'kinematic' or 'tcp://HOST:PORT', got {spec!r}")
+    :class:`~rrt_inhand.execution.tcp.TcpDriver`); see :data:`DRIVERS` and :data:`SCHEMES`.
+    :class:`ValueError` for anything else."""
+    if spec in DRIVERS:
+        return DRIVERS[spec][0](spec, **options)
+    scheme, sep, _ = spec.partition("://")
+    if sep and scheme in SCHEMES:
+        return SCHEMES[scheme][0](spec, **options)
+    usages = [u for _, u in DRIVERS.values()] + [u for _, u in SCHEMES.values()]
+    listed = ", ".join(f"'{u}'" for u in usages[:-1]) + f" or '{usages[-1]}'"
+    raise ValueError(f"robot must be {listed}, got {spec!r}")
