@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import socket
 import subprocess
 import sys
@@ -98,10 +99,10 @@ def test_cli_robot_server_and_tcp_execute(s1_plans):
         assert r.returncode == 0, r.stdout + r.stderr
         assert "setpoints" in r.stdout
         # the kinematic robot measures no object: it says so and claims no contact numbers
-        rows = dict(line.split(None, 1) if " " in line else (line, "")
-                    for line in r.stdout.splitlines())
-        assert rows["outcome"].strip() == "unverified"
-        assert "max contact gap mm  -" in r.stdout and "contact vertex" not in r.stdout
+        assert re.search(r"^outcome\s+unverified$", r.stdout, re.M)
+        assert re.search(r"^max contact gap mm\s+-$", r.stdout, re.M)
+        assert re.search(r"^final angle vs goal deg\s+-$", r.stdout, re.M)
+        assert "contact vertex" not in r.stdout
         assert "measures no object" in r.stderr
         assert srv.wait(timeout=30) == 0  # --once: the server exits after the session
     finally:
