@@ -253,3 +253,11 @@ def test_cli_refuses_through_tcp_and_the_server_applies_nothing(bad_files, tmp_p
         proc.wait(timeout=10)
     applied = [e for e in read_log(log_path) if e["event"] == "applied"]
     assert len(applied) > 0 and applied[0]["seq"] == 0
+
+
+def test_a_plan_run_in_a_scenario_it_does_not_fit_is_refused(s1_plan):
+    drv = RecordingDriver()
+    with pytest.raises(PlanRefused, match=r"segments\[0\]: its mode does not fit the scenario "
+                       r"\(segments\[0\].mode.contacts.0.surface: got 'table'"):
+        execute(s1_plan, load_scenario("s2-two-point"), drv)
+    assert drv.calls == []

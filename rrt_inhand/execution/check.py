@@ -46,6 +46,7 @@ from contact_modes import (
     motion_cone,
     robust_motion_cone,
 )
+from contact_modes.errors import ContactModesError
 from contact_modes.geometry import point_in_polygon, rot
 from contact_modes.guards import project_state
 from contact_modes.kinematics import State, Step, step
@@ -265,6 +266,11 @@ def check_plan(plan: Plan, scenario: Scenario | None = None) -> PlanCheck:
     docstring says; raises :class:`~rrt_inhand.errors.PlanRefused` naming the first step at
     fault, else returns what it measured."""
     scn = plan.scenario if scenario is None else scenario
+    for i, seg in enumerate(plan.segments):
+        try:
+            scn.check_mode(seg.mode, f"segments[{i}].mode")
+        except ContactModesError as exc:
+            raise _refuse(f"segments[{i}]", f"its mode does not fit the scenario ({exc})") from None
     flat = [(i, j, seg.mode, st) for i, seg in enumerate(plan.segments)
             for j, st in enumerate(seg.steps)]
     points = [st for *_, st in flat] + [plan.final]
