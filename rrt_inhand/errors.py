@@ -42,6 +42,15 @@ class ScenarioError(RrtInhandError):
         self.expected = expected
         super().__init__(f"{key}: got {_short(value)}, expected {expected}")
 
+    @classmethod
+    def file(cls, path: str, problem: str) -> ScenarioError:
+        """The scenario file itself is unusable (missing, not a regular file, too large, not
+        UTF-8, not TOML): ``str(err)`` is ``"PATH: PROBLEM"``."""
+        err = cls.__new__(cls)
+        err.key, err.value, err.expected = "(file)", path, problem
+        Exception.__init__(err, f"{path}: {problem}")
+        return err
+
 
 def _short(value: object) -> str:
     text = repr(value)

@@ -200,9 +200,16 @@ def _jsonable(v):
 # ------------------------------------------------------------------------------------------
 
 def _num(path: str, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise PlanFormatError(f"{path}: expected a finite number, got {v!r}")
-    return float(v)
+    try:
+        x = float(v)
+    except OverflowError:
+        raise PlanFormatError(f"{path}: expected a finite number, got an integer of "
+                              f"{len(str(v))} digits") from None
+    if not math.isfinite(x):
+        raise PlanFormatError(f"{path}: expected a finite number, got {v!r}")
+    return x
 
 
 def _pair(path: str, v) -> tuple[float, float]:

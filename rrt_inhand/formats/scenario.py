@@ -118,14 +118,14 @@ def _number(path: str, v: object, rng: str) -> float:
     lo, hi, lo_open = RANGES[rng]
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise ScenarioError(path, v, "a number")
+    left = "(" if lo_open else "["
     try:
         x = float(v)
     except OverflowError:
-        raise ScenarioError(path, v, f"a number in [{lo:g}, {hi:g}]") from None
+        raise ScenarioError(path, v, f"a number in {left}{lo:g}, {hi:g}]") from None
     if not math.isfinite(x):
         raise ScenarioError(path, v, "a finite number")
     if x > hi or x < lo or (lo_open and x == lo):
-        left = "(" if lo_open else "["
         raise ScenarioError(path, v, f"a number in {left}{lo:g}, {hi:g}]")
     return x
 
@@ -165,12 +165,12 @@ def _polygon(path: str, v: object) -> np.ndarray:
     if len(pts) < 3:
         raise ScenarioError(path, v, "at least 3 vertices")
     arr = np.array([_vec2(f"{path}[{i}]", p) for i, p in enumerate(pts)])
-    area = polygon_area(arr)
-    if abs(area) < 1e-12:
-        raise ScenarioError(path, pts, "a polygon with a non-zero area")
     # O(n^2) pair test over at most MAX_VERTICES = 64 edges (2016 pairs): bounded work
     if not is_simple_polygon(arr):
         raise ScenarioError(path, pts, "a simple (non-self-intersecting) polygon")
+    area = polygon_area(arr)
+    if abs(area) < 1e-12:
+        raise ScenarioError(path, pts, "a polygon with a non-zero area")
     if area < 0:
         raise ScenarioError(path, pts, "a counter-clockwise polygon (it is clockwise)")
     return arr
@@ -502,9 +502,9 @@ def _parse_toml(text: str, where: str) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("(file)", where, f"valid TOML ({exc})") from None
+        raise ScenarioError.file(where, f"not valid TOML ({exc})") from None
     except RecursionError:
-        raise ScenarioError("(file)", where, f"at most {MAX_NESTING} levels of nesting") from None
+        raise ScenarioError.file(where, f"nested deeper than {MAX_NESTING} levels") from None
 
 
 def load_scenario_dict(path_or_name: str | Path) -> dict:
@@ -521,7 +521,7 @@ def load_scenario_dict(path_or_name: str | Path) -> dict:
                             f"a .toml file or a built-in name: {', '.join(names)}{hint}")
 
     def err(message: str) -> ScenarioError:
-        return ScenarioError("(file)", str(p), message.split(": ", 1)[-1])
+        return ScenarioError.file(str(p), message.split(": ", 1)[-1])
 
     return _parse_toml(read_text_file(p, "scenario", err), str(p))
 
