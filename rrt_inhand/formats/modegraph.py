@@ -22,7 +22,7 @@ import networkx as nx
 
 from contact_modes import ContactMode
 from rrt_inhand.errors import PlanFormatError, ScenarioError
-from rrt_inhand.formats.files import atomic_write
+from rrt_inhand.formats.files import atomic_write, read_json_file, read_text_file
 from rrt_inhand.formats.scenario import mode_from_dict
 
 FORMAT = "rrt-inhand-modegraph"
@@ -197,15 +197,15 @@ class ModeGraph:
 
     @staticmethod
     def load(path: str | Path) -> ModeGraph:
+        """Read a mode graph file (JSON, or GraphML by its suffix) through the safe reader."""
         p = Path(path)
+        if p.suffix.lower() != ".graphml":
+            return ModeGraph.from_dict(read_json_file(p, "mode graph", PlanFormatError))
+        text = read_text_file(p, "mode graph", PlanFormatError)
         try:
-            if p.suffix.lower() == ".graphml":
-                return ModeGraph.from_graphml_graph(nx.read_graphml(p))
-            return ModeGraph.from_dict(json.loads(p.read_text(encoding="utf-8")))
-        except FileNotFoundError:
-            raise PlanFormatError(f"{p}: no such mode graph file") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise PlanFormatError(f"{p}: not a mode graph file ({exc})") from None
+            return ModeGraph.from_graphml_graph(nx.parse_graphml(text))
+        except (nx.NetworkXError, ValueError, SyntaxError) as exc:
+            raise PlanFormatError(f"{p}: not a GraphML mode graph ({exc})") from None
 
 
 _JSON_PREFIX = "json:"
