@@ -40,7 +40,7 @@ from rrt_inhand.errors import (
 )
 
 # command modules, in the order of ``--help``
-COMMANDS = ("scenarios", "cone", "modes", "plan", "show", "view", "figure", "execute",
+COMMANDS = ("scenarios", "cone", "modes", "plan", "certify", "show", "view", "figure", "execute",
             "robot_server", "reproduce")
 
 
