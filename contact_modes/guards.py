@@ -176,7 +176,31 @@ def _zero_step(state: State, theta: float) -> Step:
     return Step(state, float(theta), np.zeros(2), 0.0, state)
 
 
-def step_to_guard(scn, state: State, theta: float, h: float, method: str = "rk2",  # noqa: C901 - to split
+def _first_root(events, hit, grid_s, grid_g, at, xtol: float) -> tuple[float, int] | None:
+    """The earliest event among those ``hit``: (increment rad, event index). Each event's
+    first sign change on the grid is refined with Brent's method."""
+    best: tuple[float, int] | None = None
+    g0 = grid_g[0]
+    for j in np.nonzero(hit)[0]:
+        root = 0.0 if g0[j] <= 0.0 else _bracket_root(events[j].fn, j, grid_s, grid_g, at, xtol)
+        if root is not None and (best is None or root < best[0]):
+            best = (root, int(j))
+    return best
+
+
+def _bracket_root(fn, j: int, grid_s, grid_g, at, xtol: float) -> float | None:
+    """Root of event ``j`` in its first bracket [a, b] with g(a) > 0 >= g(b), or ``None``."""
+    f0 = float(grid_g[0][j])
+    for a, b, ga, gb in zip(grid_s[:-1], grid_s[1:], grid_g[:-1], grid_g[1:], strict=True):
+        if ga[j] > 0.0 >= gb[j]:
+            if gb[j] == 0.0:
+                return b
+            return optimize.brentq(lambda s: fn(at(s).end) if s > 0 else f0, a, b, xtol=xtol,
+                                   rtol=4 * np.finfo(float).eps)
+    return None
+
+
+def step_to_guard(scn, state: State, theta: float, h: float, method: str = "rk2",
                   grid: int = 4, xtol: float = 1e-12, gap_tol: float = 1e-12,
                   project: bool = True) -> tuple[Step, Guard | None]:
     """Step like :func:`~contact_modes.kinematics.step` (rotation ``h`` rad, gripper direction
@@ -230,26 +254,7 @@ def step_to_guard(scn, state: State, theta: float, h: float, method: str = "rk2"
         hit |= (gi < -gap_tol) & (gi < g0)
     if not hit.any():
         return full, None
-    grid_s = [0.0, *ss, h]
-    grid_g = [g0, *gs, gh]
-    best: tuple[float, int] | None = None
-    for j in np.nonzero(hit)[0]:
-        if g0[j] <= 0.0:
-            root = 0.0
-        else:
-            # first bracket [a, b] with g(a) > 0 >= g(b)
-            root = None
-            for a, b, ga, gb in zip(grid_s[:-1], grid_s[1:], grid_g[:-1], grid_g[1:], strict=True):
-                if ga[j] > 0.0 >= gb[j]:
-                    fn, f0 = events[j].fn, float(g0[j])
-                    root = (b if gb[j] == 0.0 else
-                            optimize.brentq(lambda s, fn=fn, f0=f0: fn(at(s).end) if s > 0 else f0,
-                                            a, b, xtol=xtol, rtol=4 * np.finfo(float).eps))
-                    break
-            if root is None:
-                continue
-        if best is None or root < best[0]:
-            best = (root, int(j))
+    best = _first_root(events, hit, [0.0, *ss, h], [g0, *gs, gh], at, xtol)
     if best is None:
         return full, None
     root, j = best
