@@ -3,6 +3,7 @@ its server process, read from /proc (no psutil), is bound to 127.0.0.1 and none 
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import select
 import subprocess
@@ -11,9 +12,12 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("meshcat")
-pytestmark = pytest.mark.skipif(not Path("/proc/self/net/tcp").exists(),
-                                reason="needs Linux /proc/<pid>/net/tcp")
+# meshcat is not imported here (its import raises the recursion limit to 3000 process-wide)
+pytestmark = [
+    pytest.mark.skipif(importlib.util.find_spec("meshcat") is None, reason="needs meshcat"),
+    pytest.mark.skipif(not Path("/proc/self/net/tcp").exists(),
+                       reason="needs Linux /proc/<pid>/net/tcp"),
+]
 
 LISTEN = "0A"  # TCP state code in /proc/net/tcp (include/net/tcp_states.h: TCP_LISTEN = 10)
 
