@@ -416,7 +416,7 @@ def _uncertainty_shape(p: str, key: str, n_vertices: int, surfaces: set[str],
 def scenario_from_dict(d: object) -> Scenario:
     """Validate a scenario given as its TOML-shaped table (a file, or embedded in a plan)."""
     if nesting_depth(d) > MAX_NESTING:
-        raise ScenarioError("(file)", "(nesting)", f"at most {MAX_NESTING} levels of nesting")
+        raise ScenarioError.file("(scenario)", f"nested deeper than {MAX_NESTING} levels")
     top = _keys(d, "", _TOP, ("name", "object", "grasp", "mode", "task"))
     name = _string("name", top["name"])
     description = _string("description", top.get("description", ""), MAX_DESCRIPTION,
@@ -500,11 +500,14 @@ def builtin_scenarios() -> dict[str, str]:
 
 def _parse_toml(text: str, where: str) -> dict:
     try:
-        return tomllib.loads(text)
+        d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError.file(where, f"not valid TOML ({exc})") from None
     except RecursionError:
         raise ScenarioError.file(where, f"nested deeper than {MAX_NESTING} levels") from None
+    if nesting_depth(d) > MAX_NESTING:  # also when the recursion limit let the parser through
+        raise ScenarioError.file(where, f"nested deeper than {MAX_NESTING} levels")
+    return d
 
 
 def load_scenario_dict(path_or_name: str | Path) -> dict:
