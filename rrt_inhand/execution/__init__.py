@@ -50,8 +50,10 @@ __all__ = [
 def open_driver(spec: str, **options) -> Driver:
     """A driver from a short spec: ``"sim"`` (MuJoCo; ``options`` are
     :class:`~rrt_inhand.execution.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
-    robot) or ``"tcp://HOST:PORT"`` (``options`` go to
-    :class:`~rrt_inhand.execution.tcp.TcpDriver`). :class:`ValueError` for anything else."""
+    robot), ``"tcp://HOST:PORT"`` (``options`` go to
+    :class:`~rrt_inhand.execution.tcp.TcpDriver`) or ``"franka://HOST"`` (a Franka FR3 through
+    franky; ``options`` go to :class:`~rrt_inhand.execution.franka.FrankaDriver`).
+    :class:`ValueError` for anything else."""
     if spec == "sim":
         from rrt_inhand.execution.sim import SimDriver, SimOptions
 
@@ -62,4 +64,9 @@ def open_driver(spec: str, **options) -> Driver:
         from rrt_inhand.execution.tcp import TcpDriver
 
         return TcpDriver(spec, **options)
-    raise ValueError(f"robot must be 'sim', 'kinematic' or 'tcp://HOST:PORT', got {spec!r}")
+    if spec.startswith("franka://"):
+        from rrt_inhand.execution.franka import FrankaDriver, parse_franka_url
+
+        return FrankaDriver(parse_franka_url(spec), **options)
+    raise ValueError(f"robot must be 'sim', 'kinematic', 'tcp://HOST:PORT' or 'franka://HOST', "
+                     f"got {spec!r}")

@@ -259,6 +259,10 @@ class Driver(Protocol):
 
     Every method raises :class:`rrt_inhand.errors.RobotError` on a fault (lost connection,
     rejected setpoint, watchdog); after a fault the robot side has stopped.
+
+    Optional: ``prepare(trajectory)``, called once before ``connect`` with the whole
+    :class:`~rrt_inhand.execution.trajectory.Trajectory`, for a driver that runs it as one
+    motion (the Franka driver maps and checks it there; ``RobotError`` refuses it).
     """
 
     realtime: bool

@@ -374,7 +374,12 @@ def execute(  # noqa: C901 - to split
         exc.report = make_report("fault", str(exc))  # type: ignore[attr-defined]
         return exc
 
+    prepare = getattr(driver, "prepare", None)
     try:
+        if callable(prepare):
+            # A driver that runs the whole trajectory as one motion (franka) maps and checks
+            # it before anything moves: its connect already moves (grasp, pre-load).
+            prepare(traj)
         last = driver.connect(scenario, start)
         _check_limits(traj, driver)
     except RobotError as exc:
