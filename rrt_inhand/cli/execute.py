@@ -22,7 +22,14 @@ from rrt_inhand.cli._args import (
 def register(sub) -> None:
     s = sub.add_parser("execute", help="stream a plan to a robot (MuJoCo-simulated by default)")
     s.add_argument("plan")
-    s.add_argument("--robot", default="sim", help="sim (default), kinematic or tcp://HOST:PORT")
+    s.add_argument("--robot", default="sim",
+                   help="sim (default), kinematic, tcp://HOST:PORT or franka://HOST")
+    s.add_argument("--task-frame", metavar="FRAME.toml",
+                   help="franka: where the plan's world sits in the robot base frame "
+                        "(default: the built-in FR3 frame; docs/franka.md)")
+    s.add_argument("--dry-run", action="store_true",
+                   help="franka: map and check the trajectory, print it (JSON, base frame; "
+                        "--report gets every sample) and exit without connecting")
     s.add_argument("--report", type=output_path(".json"), help="write the execution report (JSON)")
     s.add_argument("--render", type=output_path(".html"),
                    help="write a meshcat page of the executed motion (sim)")
@@ -91,6 +98,18 @@ def _true_options(args) -> dict:
     return options
 
 
+def _franka_options(args) -> dict:
+    from rrt_inhand.errors import UsageError
+
+    if not args.robot.startswith("franka://"):
+        if args.task_frame or args.dry_run:
+            raise UsageError("--task-frame and --dry-run only apply to --robot franka://HOST")
+        return {}
+    from rrt_inhand.execution.franka import load_task_frame
+
+    return {"task_frame": load_task_frame(args.task_frame)}
+
+
 def run(args) -> int:
     from rrt_inhand.errors import RobotError, UsageError
     from rrt_inhand.execution import execute, open_driver
@@ -99,11 +118,13 @@ def run(args) -> int:
 
     check_distinct([args.report, args.render], [args.plan])
     plan = load_plan(args.plan)
-    options = _true_options(args)
+    options = _true_options(args) | _franka_options(args)
     try:
         driver = open_driver(args.robot, **options)
     except ValueError as exc:
         raise UsageError(f"--robot: {exc}") from None
+    if args.dry_run:
+        return _dry_run(args, plan, driver)
     observations = []
     tty = sys.stderr.isatty()
 
@@ -145,6 +166,27 @@ def run(args) -> int:
     if report.outcome == "mode_broken":
         return EXIT_MODE_BROKEN
     return EXIT_OK if report.ok else EXIT_ROBOT
+
+
+def _dry_run(args, plan, driver) -> int:
+    """Map and check the whole trajectory (``RobotError``: refused), print it, no robot."""
+    import json
+
+    from rrt_inhand.execution import trajectory_from_plan
+    from rrt_inhand.formats.files import atomic_write
+
+    traj = trajectory_from_plan(plan.to_dict(), rate_hz=args.rate, max_speed=args.max_speed,
+                                max_accel=args.max_accel)
+    mapped = driver.prepare(traj).to_dict()
+    mapped["task_frame"] = driver.tf.to_dict()
+    mapped["limits"] = driver.flimits.to_dict()
+    mapped["duration"] = float(traj.duration)
+    if args.report:
+        atomic_write(args.report, json.dumps(mapped, indent=2) + "\n")
+    samples = mapped.pop("samples")
+    mapped["samples"] = len(samples)
+    print(json.dumps(mapped, indent=2))
+    return EXIT_OK
 
 
 def _print_report(report) -> None:

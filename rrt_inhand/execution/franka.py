@@ -279,6 +279,10 @@ class FrankaLimits:
     max_accel: float = 0.5
     start_tolerance: float = 2e-3  # m, hand vs the plan's start before grasping
 
+    def to_dict(self) -> dict:
+        return {"workspace": list(self.workspace), "max_speed": self.max_speed,
+                "max_accel": self.max_accel, "start_tolerance": self.start_tolerance}
+
 
 @dataclass(frozen=True, eq=False)
 class MappedMotion:
@@ -429,6 +433,7 @@ class FrankaDriver:
         self._faulted = False
         self._robot_time = -1
         self._robot_time_wall = 0.0
+        self._robot_t0 = 0.0
         self.preload_force = preload_force
         self.preload_travel = preload_travel
         self.preload_step = preload_step
@@ -454,6 +459,14 @@ class FrankaDriver:
         self._last_seq = -1
         self._last_t = 0.0
         self.motion_wall_time: float | None = None
+        self.motion_robot_time: float | None = None
+
+    @property
+    def realtime_factor(self) -> float:
+        """Robot time / wall time over the motion (1 on hardware; a simulator's speed)."""
+        if not self.motion_wall_time or self.motion_robot_time is None:
+            return math.nan
+        return self.motion_robot_time / self.motion_wall_time
 
     @property
     def limits(self) -> Limits:
@@ -658,6 +671,7 @@ class FrankaDriver:
                 self._started = True
                 self._t_start = time.perf_counter()
                 self._robot_time, self._robot_time_wall = -1, self._t_start
+                self._robot_t0 = self.robot.state.time.to_sec()
             else:
                 self.robot.poll_motion()
             self._watch()
@@ -690,17 +704,18 @@ class FrankaDriver:
             return self._state
         try:
             if self._started:
-                rest = 2.0
-                if self._mapped is not None:
-                    rest += max(0.0, float(self._mapped.t[-1]) - (time.perf_counter()
-                                                                  - self._t_start))
-                t_end = time.perf_counter() + rest
+                # The motion ends by its duration + 2 s of ROBOT time (a simulator may run
+                # slower than real time); the watchdog catches a robot clock that stops.
+                dur = float(self._mapped.t[-1]) if self._mapped is not None else 0.0
+                t_end = self._robot_t0 + dur + 2.0
                 while not self.robot.join_motion(timeout=0.02):
                     self._watch()
-                    if time.perf_counter() > t_end:
+                    if self._robot_time * 1e-3 > t_end:
                         self._faulted = True
-                        raise RobotError("franka: the motion did not finish in time")
+                        raise RobotError(f"franka: the motion did not finish {dur + 2.0:.1f} s "
+                                         "(robot time) after it started")
                 self.motion_wall_time = time.perf_counter() - self._t_start
+                self.motion_robot_time = self.robot.state.time.to_sec() - self._robot_t0
                 self._started = False
             self._state = self._read(self._last_seq, self._last_t, stopped=True)
         except errors as exc:

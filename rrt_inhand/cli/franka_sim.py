@@ -1,0 +1,63 @@
+"""``rrt-inhand franka-sim SCENARIO``: franky-sim's MuJoCo FR3 with the scenario in the scene.
+
+Serves the libfranka protocol on a loopback address (the first free 127.x address, or
+``--host``) with the scenario's object and environment placed by the task frame, the object in
+the hand at the start pose, and the object state on UDP port 1339 of the same address (see
+:mod:`rrt_inhand.execution.franka_sim`). Runs until Ctrl-C or SIGTERM (a clean stop, exit 0).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+
+from rrt_inhand.cli._args import EXIT_OK
+
+
+def _loopback(text: str) -> str:
+    import argparse
+
+    try:
+        ip = ipaddress.IPv4Address(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an IPv4 address") from None
+    if not ip.is_loopback:
+        raise argparse.ArgumentTypeError(f"{text}: the simulator serves loopback (127.x) only")
+    return text
+
+
+def register(sub) -> None:
+    s = sub.add_parser("franka-sim", help="simulated Franka FR3 (franky-sim, MuJoCo) with a "
+                       "scenario's object, for --robot franka://HOST")
+    s.add_argument("scenario", help="built-in scenario name or TOML file")
+    s.add_argument("--host", type=_loopback, default=None,
+                   help="loopback address to bind (default: the first free one from 127.0.0.1)")
+    s.add_argument("--task-frame", help="task-frame TOML (default: the built-in FR3 frame)")
+    s.add_argument("--plan", help="take the start pose from this plan (default: the "
+                   "scenario's task start, which is where its plans start)")
+    s.add_argument("--render", action="store_true", help="open MuJoCo's viewer")
+    s.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import importlib.util
+
+    from rrt_inhand.errors import UsageError
+
+    if importlib.util.find_spec("franky_sim") is None:
+        raise UsageError("franka-sim needs franky-sim: pip install 'rrt-inhand[franka]'")
+    from rrt_inhand.execution.driver import StartPose
+    from rrt_inhand.execution.franka import load_task_frame
+    from rrt_inhand.execution.franka_sim import serve, start_pose_from_scenario
+    from rrt_inhand.formats.scenario import load_scenario_dict
+
+    scenario = load_scenario_dict(args.scenario)
+    tf = load_task_frame(args.task_frame)
+    if args.plan:
+        from rrt_inhand.formats.plan import load_plan
+
+        st = load_plan(args.plan).to_dict()["start"]
+        start = StartPose.from_dict(st)
+    else:
+        start = start_pose_from_scenario(scenario)
+    serve(scenario, start, tf, host=args.host, render=args.render)
+    return EXIT_OK
