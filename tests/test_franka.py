@@ -172,8 +172,11 @@ def test_task_frame_table_and_missing_file(tmp_path):
 
 
 def test_franka_url():
-    assert parse_franka_url("franka://172.16.0.2") == "172.16.0.2"
-    for bad in ("franka://", "tcp://x:1", "franka://a/b"):
+    assert parse_franka_url("franka://172.16.0.2") == ("172.16.0.2", {})
+    assert parse_franka_url("franka://172.16.0.2/?realtime=enforce&observer=none") == (
+        "172.16.0.2", {"realtime_kernel": True, "observer": "none"})
+    for bad in ("franka://", "tcp://x:1", "franka://a/b", "franka://a:1337", "franka://a?rt=1",
+                "franka://a?realtime=yes"):
         with pytest.raises(ValueError):
             parse_franka_url(bad)
 

@@ -51,8 +51,9 @@ def open_driver(spec: str, **options) -> Driver:
     """A driver from a short spec: ``"sim"`` (MuJoCo; ``options`` are
     :class:`~rrt_inhand.execution.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
     robot), ``"tcp://HOST:PORT"`` (``options`` go to
-    :class:`~rrt_inhand.execution.tcp.TcpDriver`) or ``"franka://HOST"`` (a Franka FR3 through
-    franky; ``options`` go to :class:`~rrt_inhand.execution.franka.FrankaDriver`).
+    :class:`~rrt_inhand.execution.tcp.TcpDriver`) or ``"franka://HOST[?realtime=enforce]"`` (a
+    Franka FR3 through franky; the URL's and ``options`` go to
+    :class:`~rrt_inhand.execution.franka.FrankaDriver`).
     :class:`ValueError` for anything else."""
     if spec == "sim":
         from rrt_inhand.execution.sim import SimDriver, SimOptions
@@ -67,6 +68,7 @@ def open_driver(spec: str, **options) -> Driver:
     if spec.startswith("franka://"):
         from rrt_inhand.execution.franka import FrankaDriver, parse_franka_url
 
-        return FrankaDriver(parse_franka_url(spec), **options)
+        host, url_options = parse_franka_url(spec)
+        return FrankaDriver(host, **(url_options | options))
     raise ValueError(f"robot must be 'sim', 'kinematic', 'tcp://HOST:PORT' or 'franka://HOST', "
                      f"got {spec!r}")

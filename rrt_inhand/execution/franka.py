@@ -383,14 +383,28 @@ def preload_direction(sc, start: StartPose) -> np.ndarray | None:
     return d / np.linalg.norm(d)
 
 
-def parse_franka_url(spec: str) -> str:
-    """``franka://HOST`` -> HOST (:class:`ValueError` otherwise)."""
+def parse_franka_url(spec: str) -> tuple[str, dict]:
+    """``franka://HOST[?realtime=enforce|ignore][&observer=auto|none|HOST:PORT]`` ->
+    (HOST, driver options). :class:`ValueError` for anything else."""
+    from urllib.parse import parse_qsl
+
     if not spec.startswith("franka://"):
         raise ValueError(f"expected franka://HOST, got {spec!r}")
-    host = spec[len("franka://"):].strip("/")
-    if not host or "/" in host or " " in host:
-        raise ValueError(f"expected franka://HOST (an FCI address), got {spec!r}")
-    return host
+    rest = spec[len("franka://"):]
+    host, _, query = rest.partition("?")
+    host = host.rstrip("/")
+    if not host or "/" in host or " " in host or ":" in host:
+        raise ValueError(f"expected franka://HOST (an FCI address, no port), got {spec!r}")
+    options: dict = {}
+    for key, value in parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query)):
+        if key == "realtime" and value in ("enforce", "ignore"):
+            options["realtime_kernel"] = value == "enforce"
+        elif key == "observer" and value:
+            options["observer"] = value
+        else:
+            raise ValueError(f"franka URL option {key}={value!r}: expected realtime=enforce|"
+                             "ignore or observer=auto|none|HOST:PORT")
+    return host, options
 
 
 class _Observer:
@@ -403,15 +417,29 @@ class _Observer:
         except ValueError:
             raise RobotError(f"observer must be HOST:PORT, got {spec!r}") from None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.settimeout(timeout)
+        self.timeout = timeout
+        self.n = 0
 
     def read(self) -> dict | None:
+        """The object now, or None after ``timeout``. Each request carries a number the
+        server echoes (``"req"``): late answers to earlier requests are dropped, never taken
+        for the current state."""
+        self.n += 1
+        tag = str(self.n)
+        end = time.monotonic() + self.timeout
         try:
-            self.sock.sendto(b"?", self.addr)
-            data, _ = self.sock.recvfrom(65536)
-        except OSError:
+            self.sock.sendto(tag.encode(), self.addr)
+            while True:
+                rest = end - time.monotonic()
+                if rest <= 0:
+                    return None
+                self.sock.settimeout(rest)
+                data, _ = self.sock.recvfrom(65536)
+                d = json.loads(data)
+                if d.get("req") == tag:
+                    return d
+        except (OSError, ValueError):
             return None
-        return json.loads(data)
 
     def close(self) -> None:
         self.sock.close()
@@ -450,6 +478,7 @@ class FrankaDriver:
         self.robot = None
         self.gripper = None
         self._obs: _Observer | None = None
+        self._last_obs: dict | None = None
         self._motion = None
         self._traj: Trajectory | None = None
         self._mapped: MappedMotion | None = None
@@ -560,7 +589,7 @@ class FrankaDriver:
             if o.read() is None:
                 o.close()
                 return None
-            o.sock.settimeout(0.05)
+            o.timeout = 0.05
             return o
         o = _Observer(spec)
         if o.read() is None:
@@ -605,9 +634,11 @@ class FrankaDriver:
 
     def _load(self, d3: np.ndarray) -> float:
         if self._obs is not None:
-            o = self._obs.read()
-            if o is not None:
-                return float(o["env_normal_force"])
+            for _ in range(10):
+                o = self._obs.read()
+                if o is not None:
+                    return float(o["env_normal_force"])
+            raise RobotError("pre-load: the object observer stopped answering")
         F = np.asarray(self.robot.state.O_F_ext_hat_K)[:3]
         return float(max(0.0, -(F @ d3)))
 
@@ -642,7 +673,7 @@ class FrankaDriver:
             wps, relative_dynamics_factor=f.RelativeDynamicsFactor(vf, af, af))
         self._mapped = m
 
-    def _read(self, seq: int, t: float, stopped: bool = False) -> RobotState:
+    def _read(self, seq: int, t: float, stopped: bool = False, tries: int = 1) -> RobotState:
         cs = self.robot.current_cartesian_state
         p = np.asarray(cs.pose.end_effector_pose.translation) - self.offset
         v = np.asarray(cs.velocity.end_effector_twist.linear)
@@ -651,8 +682,13 @@ class FrankaDriver:
         obj = None
         env = None
         if self._obs is not None:
-            o = self._obs.read()
+            o = None
+            for _ in range(tries):
+                o = self._obs.read()
+                if o is not None:
+                    break
             if o is not None:
+                self._last_obs = o
                 obj = ObjectObservation(angle=o["angle"], p_world_obj=tuple(o["p_world_obj"]),
                                         grasp=tuple(o["grasp"]))
                 env = float(o["env_normal_force"])
@@ -677,9 +713,23 @@ class FrankaDriver:
             self._watch()
             self._last_seq, self._last_t = setpoint.seq, setpoint.t
             self._state = self._read(setpoint.seq, setpoint.t)
+            self._check_collision()
         except self._errors() as exc:
             raise self._wrap(exc, "motion") from None
         return self._state
+
+    def _check_collision(self) -> None:
+        """franka-sim raises no reflexes: its observer counts arm-environment contacts, and
+        one ends the run as the real robot's collision reflex would."""
+        n = (self._last_obs or {}).get("robot_env_contacts", 0)
+        if n:
+            self._faulted = True
+            try:
+                self.robot.stop()
+            except self._errors():
+                pass
+            raise RobotError(f"franka motion: the arm touches the environment ({n} contacts in "
+                             "the simulator; a real FR3 would stop with a collision reflex)")
 
     def read_state(self) -> RobotState:
         if self._state is None:
@@ -717,7 +767,7 @@ class FrankaDriver:
                 self.motion_wall_time = time.perf_counter() - self._t_start
                 self.motion_robot_time = self.robot.state.time.to_sec() - self._robot_t0
                 self._started = False
-            self._state = self._read(self._last_seq, self._last_t, stopped=True)
+            self._state = self._read(self._last_seq, self._last_t, stopped=True, tries=10)
         except errors as exc:
             raise self._wrap(exc, "motion") from None
         except RobotError:

@@ -58,6 +58,7 @@ class FrankaSimOptions:
     corner_size: float = 0.05
     release_force_share: float = 0.9  # weld released once both pads carry this share of N_g
     release_steps: int = 50
+    slab_half: tuple[float, float, float] = (0.15, 0.15, 0.01)  # m, the arm's table slab
 
 
 def _fmt(*xs: float) -> str:
@@ -140,6 +141,18 @@ def _initial_joints(tf: TaskFrame, p_base: np.ndarray) -> np.ndarray:
     return best[1]
 
 
+def _robot_contacts(d, obj_geom: int, env_geoms: set[int], hand_geoms: set[int]) -> int:
+    n = 0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if obj_geom in (g1, g2):
+            n += int(g1 in hand_geoms or g2 in hand_geoms)
+        elif g1 in env_geoms or g2 in env_geoms:
+            n += 1
+    return n
+
+
 class FrankaSimServer:
     """Build with a scenario dict, a plan start pose and a task frame; ``start()`` binds and
     starts the physics; ``run()`` loops until ``stop()`` (or SIGINT/SIGTERM via ``main``)."""
@@ -190,6 +203,8 @@ class FrankaSimServer:
         R0 = rot(self.start_pose.angle)
         # environment
         self._env_names = []
+        self._robot_env_names = []
+        self._hand_coll_names: list[str] = []
         for s in sc.surfaces:
             name = f"surface:{s.name}"
             ET.SubElement(wb, "geom", name=name, type="plane",
@@ -200,6 +215,16 @@ class FrankaSimServer:
             ET.SubElement(contact, "pair", geom1="rrt_object", geom2=name, condim="3",
                           friction=_fmt(s.friction, s.friction, 0, 0, 0), solref=solref,
                           solimp=solimp)
+            # A finite slab under the surface that the ARM collides with (the object touches
+            # the exact plane through the pair above only).
+            n2 = np.asarray(s.normal, dtype=float)
+            t2 = np.array([n2[1], -n2[0]])
+            Rs = np.column_stack([tf.vec_to_base(t2), tf.z_axis, tf.vec_to_base(n2)])
+            ET.SubElement(wb, "geom", name=f"slab:{s.name}", type="box",
+                          pos=_fmt(*tf.to_base(np.asarray(s.point) - o.slab_half[2] * n2)),
+                          quat=_fmt(*_quat_wxyz(Rs)), size=_fmt(*o.slab_half),
+                          rgba="0.55 0.5 0.45 1")
+            self._robot_env_names.append(f"slab:{s.name}")
         sigma = 1.0 if sc.mode.rotation == "cw" else -1.0
         for c in sc.corners:
             name = f"corner:{c.name}"
@@ -212,9 +237,9 @@ class FrankaSimServer:
             Rw[:2, :2] = rot(math.atan2(e[1], e[0]))
             ET.SubElement(wb, "geom", name=name, type="box", pos=_fmt(*tf.to_base(centre)),
                           quat=_fmt(*_quat_wxyz(tf.R_base_world @ Rw)),
-                          size=_fmt(h, h, 2 * tf.depth), contype="0", conaffinity="0",
-                          rgba="0.5 0.5 0.5 1")
+                          size=_fmt(h, h, 2 * tf.depth), rgba="0.5 0.5 0.5 1")
             self._env_names.append(name)
+            self._robot_env_names.append(name)  # the arm collides with corner boxes too
             ET.SubElement(contact, "pair", geom1="rrt_object", geom2=name, condim="3",
                           friction=_fmt(c.friction, c.friction, 0, 0, 0), solref=solref,
                           solimp=solimp)
@@ -261,8 +286,17 @@ class FrankaSimServer:
                           mass="0", rgba="0.2 0.2 0.8 1")
             ET.SubElement(contact, "pair", geom1=f"rrt_pad{i}", geom2="rrt_object", condim="4",
                           friction=_fmt(mu, mu, torsion, 0, 0), solref=solref, solimp=solimp)
-        ET.SubElement(byname["robot0_hand"], "site", name="rrt_tcp", pos=_fmt(0, 0, _TCP_IN_HAND),
-                      size="0.002")
+        hand = byname["robot0_hand"]
+        ET.SubElement(hand, "site", name="rrt_tcp", pos=_fmt(0, 0, _TCP_IN_HAND), size="0.002")
+        # The palm (and the finger bodies, not their pads) against the object: counted as a
+        # collision (a wrong approach or task frame), frictionless so it does not grip.
+        hand_geoms = [g for g in hand.iter("geom") if g.get("class") == "collision"]
+        for k, g in enumerate(hand_geoms):
+            if g.get("mesh") in ("hand_coll", "finger_0"):
+                g.set("name", f"rrt_hand_coll{k}")
+                ET.SubElement(contact, "pair", geom1=f"rrt_hand_coll{k}", geom2="rrt_object",
+                              condim="1", solref=solref, solimp=solimp)
+                self._hand_coll_names.append(f"rrt_hand_coll{k}")
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> str:
@@ -312,6 +346,9 @@ class FrankaSimServer:
         self._obj_body = m.body("rrt_object").id
         self._obj_geom = m.geom("rrt_object").id
         self._env_geoms = {m.geom(n).id for n in self._env_names}
+        self._robot_env_geoms = {m.geom(n).id for n in self._robot_env_names}
+        self._hand_coll_geoms = {m.geom(n).id for n in self._hand_coll_names}
+        self.robot_env_contacts_max = 0
         self._pad_geoms = [m.geom("rrt_pad0").id, m.geom("rrt_pad1").id]
         self._tcp_site = m.site("rrt_tcp").id
         self._weld = m.equality("rrt_hold").id
@@ -336,6 +373,13 @@ class FrankaSimServer:
                 pads[self._pad_geoms.index(other)] += float(f6[0])
         return env, pads
 
+    def robot_env_contacts(self) -> int:
+        """Collisions a real FR3 would stop on (or that a real object would block): contacts
+        of the arm/hand with the environment, and of the palm or finger bodies (not the pads)
+        with the object."""
+        return _robot_contacts(self.sim.data, self._obj_geom, self._robot_env_geoms,
+                               self._hand_coll_geoms)
+
     def observation(self) -> dict:
         d, tf = self.sim.data, self.tf
         xpos = np.array(d.xpos[self._obj_body])
@@ -352,6 +396,7 @@ class FrankaSimServer:
         return {"t": float(d.time), "angle": a, "p_world_obj": [float(p[0]), float(p[1])],
                 "grasp": [float(g[0]), float(g[1])], "env_normal_force": env,
                 "pad_forces": pads, "held": self._held,
+                "robot_env_contacts": self.robot_env_contacts(),
                 "off_plane": float(tf.off_plane(xpos)),
                 "tilt": float(math.acos(min(1.0, abs(float(ez @ tf.z_axis))))),
                 "tcp_world": [float(v) for v in tf.to_world(tcp)]}
@@ -372,13 +417,15 @@ class FrankaSimServer:
         s = self.obs_sock
         while True:
             try:
-                _, addr = s.recvfrom(64)
+                req, addr = s.recvfrom(64)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
                 return
+            o = self.observation()
+            o["req"] = req.decode("ascii", "replace")  # echoed: the client drops late answers
             try:
-                s.sendto(json.dumps(self.observation()).encode(), addr)
+                s.sendto(json.dumps(o).encode(), addr)
             except OSError:
                 pass
 
@@ -473,3 +520,48 @@ def serve(scenario: Mapping, start: StartPose, tf: TaskFrame, *, host: str | Non
         for sig, h in old.items():
             signal.signal(sig, h)
     return srv
+
+
+def check_clearance(scenario: Mapping, poses: list[StartPose], tf: TaskFrame) -> list[str]:
+    """Kinematic check of a task frame, no physics and no sockets: at each pose (object angle,
+    grasp, gripper), the FR3 by IK at the hand pose with the object in place; returns one line
+    per pose that is unreachable or where the arm touches the environment or the palm/finger
+    bodies the object (empty: clear)."""
+    import mujoco
+
+    srv = FrankaSimServer(scenario, poses[0], tf)
+    xml = ET.tostring(srv.sim.scene, encoding="unicode")
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    ids = lambda names: {m.geom(n).id for n in names}  # noqa: E731
+    obj_geom = m.geom("rrt_object").id
+    env, hand = ids(srv._robot_env_names), ids(srv._hand_coll_names)
+    jq = [m.joint(f"robot0_fr3_joint{i}").qposadr[0] for i in range(1, 8)]
+    fq = [m.joint(f"robot0_finger_joint{i}").qposadr[0] for i in (1, 2)]
+    oq = m.joint("rrt_object_free").qposadr[0]
+    k = FR3Kinematics()
+    q = srv.q0
+    out = []
+    for i, pose in enumerate(poses):
+        p_hand = tf.to_base(pose.gripper_world)
+        q, err = k.ik(p_hand, tf.R_base_hand, q)
+        if err > 1e-6:
+            out.append(f"pose {i}: the FR3 cannot reach {np.round(p_hand, 4).tolist()} m")
+            continue
+        d.qpos[jq] = q
+        d.qpos[fq] = 0.5 * tf.depth - _PAD_FACE_Y
+        p_obj = np.asarray(pose.gripper_world) - rot(pose.angle) @ np.asarray(pose.grasp)
+        Rw = np.eye(3)
+        Rw[:2, :2] = rot(pose.angle)
+        d.qpos[oq:oq + 3] = tf.to_base(p_obj)
+        d.qpos[oq + 3:oq + 7] = _quat_wxyz(tf.R_base_world @ Rw)
+        mujoco.mj_forward(m, d)
+        n = _robot_contacts(d, obj_geom, env, hand)
+        if n:
+            out.append(f"pose {i} (angle {math.degrees(pose.angle):.1f} deg): {n} contacts of the "
+                       "arm with the environment or of the hand body with the object")
+        margin = float(k.margins(q).min())
+        if margin < 0.05:
+            out.append(f"pose {i}: a joint within {margin:.3f} rad of its limit")
+    srv.sim = None
+    return out
