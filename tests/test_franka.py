@@ -298,3 +298,17 @@ def test_map_trajectory_velocities_at_waypoints(s1_plan):
     assert np.all(m.wp_v[0] == 0) and np.all(m.wp_v[-1] == 0)
     inner = np.linalg.norm(m.wp_v[1:-1], axis=1)
     assert np.all(inner > 0)  # streams through: no stop at inner waypoints
+
+
+@needs_franky
+@pytest.mark.parametrize("scenario, code", [("s1-single-pivot", 0), ("m2-edge-pivot-onto-table", 2)])
+def test_franka_sim_check_task_frame(scenario, code):
+    """The default frame fits S1; for m2 the 5 cm Franka fingers do not reach the grasp 5 cm
+    inside the lying peg from the side: the palm meets the object (kinematic check, no server)."""
+    r = subprocess.run(_cli("franka-sim", scenario, "--check"), cwd=REPO, env=_env(),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == code, (r.stdout, r.stderr)
+    if code:
+        assert "hand body with the object" in r.stdout
+    else:
+        assert "1 poses clear" in r.stdout

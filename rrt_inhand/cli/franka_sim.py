@@ -35,6 +35,10 @@ def register(sub) -> None:
     s.add_argument("--plan", help="take the start pose from this plan (default: the "
                    "scenario's task start, which is where its plans start)")
     s.add_argument("--render", action="store_true", help="open MuJoCo's viewer")
+    s.add_argument("--check", action="store_true",
+                   help="no server: check the task frame kinematically (IK reach, arm vs "
+                        "environment, hand body vs object) at the start, or along --plan; "
+                        "exit 2 with the problems")
     s.set_defaults(func=run)
 
 
@@ -52,12 +56,23 @@ def run(args) -> int:
 
     scenario = load_scenario_dict(args.scenario)
     tf = load_task_frame(args.task_frame)
+    poses = [start_pose_from_scenario(scenario)]
     if args.plan:
+        from rrt_inhand.execution.inputs import PlanSpec
         from rrt_inhand.formats.plan import load_plan
 
-        st = load_plan(args.plan).to_dict()["start"]
-        start = StartPose.from_dict(st)
-    else:
-        start = start_pose_from_scenario(scenario)
-    serve(scenario, start, tf, host=args.host, render=args.render)
+        spec = PlanSpec.from_plan(load_plan(args.plan))
+        poses = [StartPose(p.angle, p.grasp, p.gripper_world) for p in spec.poses]
+    if args.check:
+        from rrt_inhand.execution.franka_sim import check_clearance
+
+        problems = check_clearance(scenario, poses, tf)
+        for line in problems:
+            print(f"franka-sim --check: {line}")
+        if problems:
+            raise UsageError(f"the task frame does not fit {len(problems)} of {len(poses)} "
+                             "poses (see above)")
+        print(f"franka-sim --check: {len(poses)} poses clear")
+        return EXIT_OK
+    serve(scenario, poses[0], tf, host=args.host, render=args.render)
     return EXIT_OK
