@@ -175,8 +175,9 @@ def test_franka_url():
     assert parse_franka_url("franka://172.16.0.2") == ("172.16.0.2", {})
     assert parse_franka_url("franka://172.16.0.2/?realtime=enforce&observer=none") == (
         "172.16.0.2", {"realtime_kernel": True, "observer": "none"})
+    assert parse_franka_url("franka://h?watchdog=0.5") == ("h", {"watchdog": 0.5})
     for bad in ("franka://", "tcp://x:1", "franka://a/b", "franka://a:1337", "franka://a?rt=1",
-                "franka://a?realtime=yes"):
+                "franka://a?realtime=yes", "franka://a?watchdog=0"):
         with pytest.raises(ValueError):
             parse_franka_url(bad)
 
@@ -237,9 +238,13 @@ def test_s1_robust_plan_on_franky_sim(franka_sim, s1_plan, tmp_path):
 
 
 @needs_franky
-def test_server_killed_mid_motion_exit_4_within_1s(franka_sim, s1_plan):
+@pytest.mark.parametrize("query, why", [("", "simulator has gone"),
+                                        ("?observer=none", "connection to")])
+def test_server_killed_mid_motion_exit_4_within_1s(franka_sim, s1_plan, query, why):
+    """With franka-sim's object channel the dead server shows as a refused port; without it
+    (as on a robot) the 0.25 s robot-clock watchdog catches it."""
     sim = franka_sim()
-    ex = subprocess.Popen(_cli("execute", str(s1_plan), "--robot", f"franka://{sim.host}"),
+    ex = subprocess.Popen(_cli("execute", str(s1_plan), "--robot", f"franka://{sim.host}{query}"),
                           cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
                           stderr=subprocess.PIPE, text=True)
     try:
@@ -262,7 +267,7 @@ def test_server_killed_mid_motion_exit_4_within_1s(franka_sim, s1_plan):
     sim.proc.wait(timeout=5)
     assert code == 4, "".join(err.all)
     assert dt < 1.0, f"exit {dt:.3f} s after the kill"
-    assert any("robot fault" in s and "connection" in s for s in err.all), "".join(err.all)
+    assert any("robot fault" in s and why in s for s in err.all), "".join(err.all)
 
 
 @needs_franky

@@ -18,14 +18,18 @@ simulator has released the object into the hand, pre-loads the environment conta
 reaches 0.85 of the grasp's force limit), and builds the motion shifted by that pre-load; the
 first ``send`` starts the motion asynchronously, later ones poll it and return the measured TCP
 (mapped back to the plan's world, pre-load removed) and the observed object; ``stop`` waits for
-the motion's end. Any franky exception (reflex, control or network error, raised as
-``franky.*Exception`` or, for a lost link, ``RuntimeError``) or a robot state clock that stops
-for ``watchdog`` s (libfranka itself notices a dead link only after 1-2 s) stops the robot and
-ends in :class:`RobotError` with the message (the CLI's exit 4).
+the motion's end (its duration + 2 s of robot time). Any franky exception (reflex, control or
+network error, raised as ``franky.*Exception`` or, for a lost link, ``RuntimeError``), a robot
+state clock that stops for ``watchdog`` s (libfranka itself notices a dead link only after about
+2 s), or a collision the simulator's observer reports stops the robot and ends in
+:class:`RobotError` with the message (the CLI's exit 4).
 
 The object is observed only through an observer: franka-sim's UDP side channel (``observer=
-"HOST:PORT"``; ``"auto"`` probes ``HOST:1339`` on loopback hosts only). On a real robot without
-one, the report has the robot's measurements only.
+"HOST:PORT"``; ``"auto"`` probes ``HOST:1339`` on loopback hosts only; requests are numbered and
+late answers dropped). On a real robot without one, the report has the robot's measurements
+only. URL options: ``franka://HOST?realtime=enforce&observer=none&watchdog=0.25`` (the
+watchdog defaults to 0.25 s on a robot, 1 s with franka-sim's observer, whose refused channel
+reports a dead simulator at once).
 
 franky is imported lazily: the package imports without the ``[franka]`` extra.
 
@@ -38,19 +42,22 @@ world z, the fingers closing along z. The task frame places that plane in the ro
     origin = [x, y, z]   # base-frame position of the scenario's world origin (on the mid-plane)
     x_axis = [x, y, z]   # base-frame direction of world +x (horizontal, unit after normalising)
     approach = [ax, ay]  # world (2-D) direction the hand points (its z axis), unit after norm.
-    finger_axis = -1     # hand y axis = finger_axis * world z (+1 or -1: roll of the hand by pi)
+    finger_axis = 1      # hand y axis = finger_axis * world z (+1 or -1: roll of the hand by pi)
     depth = 0.03         # object thickness between the pads (m), for the simulator and grasp width
+    ready_joints = [...]  # optional: 7 joint angles (rad), a seed for franka-sim's initial IK
 
 World +y is base +z (the plan assumes gravity along -y); world z = x_axis x y. The hand's
 orientation is constant (the planner's gripper only translates): z_hand = approach (in base),
 y_hand = finger_axis * world z, x_hand = y_hand x z_hand.
 
-Defaults (:data:`DEFAULT_TASK_FRAME`) fit an FR3 with the built-in scenarios: the world origin
-0.6 m in front of the base at table height 0.2 m, world +x pointing to the robot's left (base
-+y), the plane's normal radial (base +x), the hand horizontal and pointing to the right
-(approach ``[-1, 0]``: sideways onto the upright peg). Every joint then stays about 1 rad from
-its limit over S1 (FR3 limits, pinocchio IK); pointing the hand forward (radially) puts joint 6
-within 0.02-0.2 rad of its limit, and pointing it down puts the palm into a tall peg.
+Defaults (:data:`DEFAULT_TASK_FRAME`): the world origin 0.6 m in front of the base at table
+height 0.2 m, world +x pointing to the robot's left (base +y), the plane's normal radial (base
++x), the hand horizontal and pointing to the right (approach ``[-1, 0]``: sideways onto the
+upright peg). Every joint then stays about 1 rad from its limit over S1 (FR3 limits, pinocchio
+IK), and the start of every built-in scenario is reachable; pointing the hand forward (radially)
+puts joint 6 within 0.02-0.2 rad of its limit, and pointing it down puts the palm into a tall
+peg. ``franka-sim --check`` tells whether a frame fits a plan (``docs/franka.md``: with these
+defaults S1 fits; m1/s2 meet their wall, m2/s3 need longer fingers).
 """
 
 from __future__ import annotations
@@ -383,9 +390,17 @@ def preload_direction(sc, start: StartPose) -> np.ndarray | None:
     return d / np.linalg.norm(d)
 
 
+def _positive(text: str) -> bool:
+    try:
+        v = float(text)
+    except ValueError:
+        return False
+    return math.isfinite(v) and 0.0 < v <= 10.0
+
+
 def parse_franka_url(spec: str) -> tuple[str, dict]:
-    """``franka://HOST[?realtime=enforce|ignore][&observer=auto|none|HOST:PORT]`` ->
-    (HOST, driver options). :class:`ValueError` for anything else."""
+    """``franka://HOST[?realtime=enforce|ignore][&observer=auto|none|HOST:PORT]
+    [&watchdog=SECONDS]`` -> (HOST, driver options). :class:`ValueError` for anything else."""
     from urllib.parse import parse_qsl
 
     if not spec.startswith("franka://"):
@@ -401,9 +416,11 @@ def parse_franka_url(spec: str) -> tuple[str, dict]:
             options["realtime_kernel"] = value == "enforce"
         elif key == "observer" and value:
             options["observer"] = value
+        elif key == "watchdog" and _positive(value):
+            options["watchdog"] = float(value)
         else:
             raise ValueError(f"franka URL option {key}={value!r}: expected realtime=enforce|"
-                             "ignore or observer=auto|none|HOST:PORT")
+                             "ignore, observer=auto|none|HOST:PORT or watchdog=SECONDS")
     return host, options
 
 
@@ -417,6 +434,7 @@ class _Observer:
         except ValueError:
             raise RobotError(f"observer must be HOST:PORT, got {spec!r}") from None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.connect(self.addr)  # connected: a closed port is reported (refused)
         self.timeout = timeout
         self.n = 0
 
@@ -428,16 +446,19 @@ class _Observer:
         tag = str(self.n)
         end = time.monotonic() + self.timeout
         try:
-            self.sock.sendto(tag.encode(), self.addr)
+            self.sock.send(tag.encode())
             while True:
                 rest = end - time.monotonic()
                 if rest <= 0:
                     return None
                 self.sock.settimeout(rest)
-                data, _ = self.sock.recvfrom(65536)
-                d = json.loads(data)
+                d = json.loads(self.sock.recv(65536))
                 if d.get("req") == tag:
                     return d
+        except ConnectionRefusedError:
+            # The port is closed (ICMP on the connected socket): the simulator has gone.
+            raise RobotError(f"the object channel {self.addr[0]}:{self.addr[1]} refused: "
+                             "the simulator has gone") from None
         except (OSError, ValueError):
             return None
 
@@ -456,8 +477,9 @@ class FrankaDriver:
                  realtime_kernel: bool = False, grasp_speed: float = 0.02,
                  release_timeout: float = 3.0, preload_force: float | None = None,
                  preload_travel: float = 3e-3, preload_step: float = 1e-4,
-                 watchdog: float = 0.25) -> None:
-        self.watchdog = watchdog
+                 watchdog: float | None = None) -> None:
+        self.watchdog_option = watchdog
+        self.watchdog = 0.25 if watchdog is None else float(watchdog)
         self._faulted = False
         self._robot_time = -1
         self._robot_time_wall = 0.0
@@ -516,6 +538,10 @@ class FrankaDriver:
         ``watchdog`` s of wall time (libfranka itself notices only after ~1-2 s)."""
         now = time.perf_counter()
         rt = self.robot.state.time.to_msec()
+        if rt == self._robot_time and now - self._robot_time_wall > self.watchdog:
+            time.sleep(0.005)  # were we descheduled? states received meanwhile count
+            now = time.perf_counter()
+            rt = self.robot.state.time.to_msec()
         if rt != self._robot_time:
             self._robot_time, self._robot_time_wall = rt, now
         elif now - self._robot_time_wall > self.watchdog:
@@ -538,7 +564,19 @@ class FrankaDriver:
             self.gripper = f.Gripper(self.host)
         except self._errors() as exc:
             raise self._wrap(exc, f"connect to {self.host}") from None
+        try:
+            return self._connected(sc, start)
+        except self._errors() as exc:
+            raise self._wrap(exc, "connect") from None
+
+    def _connected(self, sc, start: StartPose) -> RobotState:
+        """The rest of ``connect`` once the robot and the hand are open."""
         self._obs = self._open_observer()
+        if self.watchdog_option is None:
+            # A real FCI streams states at 1 kHz: 0.25 s without one is a dead link. A
+            # simulator on a loaded machine stalls longer; its death shows at once as a refused
+            # object channel.
+            self.watchdog = 0.25 if self._obs is None else 1.0
         p_start = self.tf.to_base(start.gripper_world)
         pose = self.robot.current_cartesian_state.pose.end_effector_pose
         p = np.asarray(pose.translation)
@@ -684,7 +722,11 @@ class FrankaDriver:
         if self._obs is not None:
             o = None
             for _ in range(tries):
-                o = self._obs.read()
+                try:
+                    o = self._obs.read()
+                except RobotError:
+                    self._faulted = True
+                    raise
                 if o is not None:
                     break
             if o is not None:
