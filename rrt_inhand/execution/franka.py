@@ -457,7 +457,8 @@ class _Observer:
                     return d
         except ConnectionRefusedError:
             # The port is closed (ICMP on the connected socket): the simulator has gone.
-            raise RobotError(f"the object channel {self.addr[0]}:{self.addr[1]} refused: "
+            raise RobotError(f"franka motion: franka-sim's object channel {self.addr[0]}:"
+                             f"{self.addr[1]} refused: "
                              "the simulator has gone") from None
         except (OSError, ValueError):
             return None
