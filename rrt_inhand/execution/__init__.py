@@ -74,16 +74,26 @@ DRIVERS: dict[str, tuple[Callable[..., Driver], str]] = {
     "sim": (_sim, "sim"),
     "kinematic": (_kinematic, "kinematic"),
 }
+def _franka(spec: str, **options) -> Driver:
+    from rrt_inhand.execution.franka import FrankaDriver, parse_franka_url
+
+    host, url_options = parse_franka_url(spec)
+    return FrankaDriver(host, **(url_options | options))
+
+
 SCHEMES: dict[str, tuple[Callable[..., Driver], str]] = {
     "tcp": (_tcp, "tcp://HOST:PORT"),
+    "franka": (_franka, "franka://HOST"),
 }
 
 
 def open_driver(spec: str, **options) -> Driver:
     """A driver from a short spec: ``"sim"`` (MuJoCo; ``options`` are
     :class:`~rrt_inhand.execution.sim.SimOptions` fields), ``"kinematic"`` (in-process ideal
-    robot) or ``"tcp://HOST:PORT"`` (``options`` go to
-    :class:`~rrt_inhand.execution.tcp.TcpDriver`); see :data:`DRIVERS` and :data:`SCHEMES`.
+    robot), ``"tcp://HOST:PORT"`` (``options`` go to
+    :class:`~rrt_inhand.execution.tcp.TcpDriver`) or ``"franka://HOST[?realtime=enforce]"`` (a
+    Franka FR3 through franky, :class:`~rrt_inhand.execution.franka.FrankaDriver`); see
+    :data:`DRIVERS` and :data:`SCHEMES`.
     :class:`ValueError` for anything else."""
     if spec in DRIVERS:
         return DRIVERS[spec][0](spec, **options)

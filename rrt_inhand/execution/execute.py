@@ -512,7 +512,12 @@ def execute(
             raise _refused(spec, traj, exc) from None
     start = StartPose(angle=spec.start.angle, grasp=spec.start.grasp,
                       gripper_world=spec.start.gripper_world)
+    prepare = getattr(driver, "prepare", None)
     try:
+        if callable(prepare):
+            # A driver that runs the whole trajectory as one motion (franka) maps and checks
+            # it before anything moves: its connect already moves (grasp, pre-load).
+            prepare(traj)
         run.last = driver.connect(scenario_to_dict(sc), start)
         _check_limits(traj, driver)
     except RobotError as exc:
