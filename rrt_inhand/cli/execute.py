@@ -17,6 +17,7 @@ from rrt_inhand.cli._args import (
     length_m,
     output_path,
 )
+from rrt_inhand.formats.trajectory import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
 
 
 def register(sub) -> None:
@@ -34,12 +35,12 @@ def register(sub) -> None:
                    help="simulated object's real mass (kg)")
     s.add_argument("--true-friction", action="append", metavar="NAME=MU",
                    help="real friction of a surface/corner (or 'grasp'); repeatable")
-    s.add_argument("--rate", type=bounded(1.0, MAX_RATE_HZ, what=" Hz"), default=250.0,
+    s.add_argument("--rate", type=bounded(1.0, MAX_RATE_HZ, what=" Hz"), default=DEFAULT_RATE_HZ,
                    help="setpoint rate (Hz, 1 to 2000)")
     s.add_argument("--max-speed", type=bounded(0.0, MAX_SPEED, lo_open=True, what=" m/s"),
-                   default=0.01, help="m/s")
+                   default=DEFAULT_MAX_SPEED, help="m/s")
     s.add_argument("--max-accel", type=bounded(0.0, MAX_ACCEL, lo_open=True, what=" m/s^2"),
-                   default=0.1, help="m/s^2")
+                   default=DEFAULT_MAX_ACCEL, help="m/s^2")
     s.set_defaults(func=run)
 
 

@@ -38,6 +38,7 @@ from rrt_inhand.errors import PlanFormatError, RobotError
 from rrt_inhand.execution.driver import Driver, RobotState, Setpoint, StartPose
 from rrt_inhand.execution.inputs import ContactSpec, PlanSpec, as_scenario, rot
 from rrt_inhand.execution.trajectory import Trajectory, time_parameterise
+from rrt_inhand.formats.trajectory import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
 
 __all__ = [
     "ContactReport",
@@ -241,9 +242,9 @@ def execute(  # noqa: C901 - to split
     scenario: Mapping | None,
     driver: Driver,
     *,
-    rate_hz: float = 250.0,
-    max_speed: float = 0.01,
-    max_accel: float = 0.1,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    max_speed: float = DEFAULT_MAX_SPEED,
+    max_accel: float = DEFAULT_MAX_ACCEL,
     trajectory: Trajectory | None = None,
     slip_tolerance: float = 1e-3,
     gap_tolerance: float = 5e-4,

@@ -18,6 +18,12 @@ from contact_modes.kinematics import Step
 from rrt_inhand.errors import PlanFormatError, ScenarioError
 from rrt_inhand.formats.files import atomic_write, read_json_file
 from rrt_inhand.formats.scenario import mode_from_dict, scenario_from_dict, scenario_to_dict
+from rrt_inhand.formats.trajectory import (
+    DEFAULT_MAX_ACCEL,
+    DEFAULT_MAX_SPEED,
+    DEFAULT_RATE_HZ,
+    time_parameterise,
+)
 
 FORMAT = "rrt-inhand-plan"
 VERSION = 1
@@ -150,32 +156,26 @@ class Plan:
         """Write the plan JSON atomically (a failed write leaves an existing file intact)."""
         atomic_write(path, self.to_json() + "\n")
 
-    def waypoint_rows(self, speed: float = 0.01) -> list[dict]:
-        """World waypoint table at a nominal gripper ``speed`` (m/s): time_s, gripper x/y (m),
-        object angle (deg), mode label. The executor re-times it under its own limits."""
-        rows = []
-        t = 0.0
-        prev = None
-        for seg in self.segments:
-            for s in seg.steps:
-                if prev is not None:
-                    t += float(np.hypot(s.gripper_world[0] - prev[0], s.gripper_world[1] - prev[1])
-                               ) / speed
-                rows.append({"time_s": t, "gripper_x_m": s.gripper_world[0],
-                             "gripper_y_m": s.gripper_world[1],
-                             "object_angle_deg": math.degrees(s.angle), "mode": seg.mode.label()})
-                prev = s.gripper_world
-        f = self.final
-        t += float(np.hypot(f.gripper_world[0] - prev[0], f.gripper_world[1] - prev[1])) / speed
-        rows.append({"time_s": t, "gripper_x_m": f.gripper_world[0],
-                     "gripper_y_m": f.gripper_world[1],
-                     "object_angle_deg": math.degrees(f.angle),
-                     "mode": self.segments[-1].mode.label()})
-        return rows
+    def waypoint_rows(self, max_speed: float = DEFAULT_MAX_SPEED,
+                      max_accel: float = DEFAULT_MAX_ACCEL,
+                      rate_hz: float = DEFAULT_RATE_HZ) -> list[dict]:
+        """World waypoint table: time_s, gripper x/y (m), object angle (deg), mode label. The
+        times are the executor's (:func:`rrt_inhand.formats.trajectory.time_parameterise` under
+        the same limits, m/s, m/s^2, Hz), so the table ends when the execution does."""
+        pts = [(s, seg) for seg in self.segments for s in seg.steps]
+        wp = np.array([s.gripper_world for s, _ in pts] + [self.final.gripper_world])
+        times = time_parameterise(wp, rate_hz=rate_hz, max_speed=max_speed,
+                                  max_accel=max_accel).waypoint_times
+        labels = [seg.mode.label() for _, seg in pts] + [self.segments[-1].mode.label()]
+        angles = [s.angle for s, _ in pts] + [self.final.angle]
+        return [{"time_s": float(t), "gripper_x_m": float(p[0]), "gripper_y_m": float(p[1]),
+                 "object_angle_deg": math.degrees(a), "mode": m}
+                for t, p, a, m in zip(times, wp, angles, labels, strict=True)]
 
-    def save_csv(self, path: str | Path, speed: float = 0.01) -> None:
+    def save_csv(self, path: str | Path, max_speed: float = DEFAULT_MAX_SPEED) -> None:
+        """Write :meth:`waypoint_rows` (the executor's timing) as CSV, atomically."""
         buf = io.StringIO()
-        rows = self.waypoint_rows(speed)
+        rows = self.waypoint_rows(max_speed)
         w = csv.DictWriter(buf, fieldnames=list(rows[0]))
         w.writeheader()
         for r in rows:
