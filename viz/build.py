@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
-from rrt_inhand.errors import PlanFormatError
+from contact_modes import ContactModesError, Scenario
+from rrt_inhand.errors import PlanFormatError, ScenarioError
+from rrt_inhand.formats.scenario import mode_from_dict, scenario_from_dict
+from rrt_inhand.formats.trajectory import Trajectory
 from rrt_inhand.formats.tree import SearchTree, tree_from_dict
 
-from .plan import PlanFrames, draw_plan, plan_frames, plan_start_gripper
+from .loads import StepLoads, step_loads
+from .plan import PlanFrames, draw_plan, drawn_steps, force_scale, plan_frames, plan_start_gripper
+from .plan import plan_times as _plan_times
 from .scene import (
     Canvas,
     ScenarioGeometry,
@@ -22,23 +28,76 @@ from .scene import (
     rot2,
     setup_viewer,
 )
-from .tree import draw_tree, state_panels
+from .tree import (
+    draw_panel_axes,
+    draw_panel_markers,
+    draw_tree,
+    faint,
+    mode_colors,
+    state_panels,
+)
 
 
-def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
-                style: Style | None = None,
-                play: bool = False, seconds_per_step: float = 0.1, state_space: bool = True,
-                title: str | None = None) -> Scene:
+def plan_loads(scenario: Any, frames: PlanFrames, steps: np.ndarray) -> dict[int, StepLoads]:
+    """:func:`viz.loads.step_loads` at the given steps of a plan (the planning cone is taken as
+    the robust one when the plan says ``robust``). Steps whose mode the mechanics cannot handle
+    are left out."""
+    scn = scenario if isinstance(scenario, Scenario) else scenario_from_dict(scenario)
+    surfaces = {s.name for s in scn.surfaces}
+    corners = {c.name for c in scn.corners}
+    modes = []
+    for si, m in enumerate(frames.modes):
+        try:
+            modes.append(mode_from_dict(m, f"segments.{si}.mode", scn.object, surfaces, corners))
+        except ScenarioError as exc:
+            raise PlanFormatError(str(exc)) from None
+    p_obj = frames.object_origin_world()
+    out: dict[int, StepLoads] = {}
+    for i in steps:
+        i = int(i)
+        d = frames.deltas[i]
+        try:
+            out[i] = step_loads(scn, modes[int(frames.segment[i])], float(frames.angles[i]),
+                                frames.grasps[i], p_obj[i], math.atan2(d[1], d[0]),
+                                frames.cones[i], frames.robust)
+        except (ContactModesError, ValueError):
+            continue
+    return out
+
+
+def _world_box(geom: ScenarioGeometry, frames: PlanFrames | None, tree: SearchTree | None,
+               angle0: float, p_obj0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pts = [geom.polygon_world(angle0, p_obj0)]
+    if frames is not None:
+        p_all = frames.object_origin_world()
+        idx = np.unique(np.linspace(0, frames.n_steps, min(frames.n_steps + 1, 200)).astype(int))
+        pts += [geom.polygon_world(float(frames.angles[i]), p_all[i]) for i in idx]
+    pts += [p[None] for _, p, _ in geom.surfaces] + [p[None] for _, p in geom.corners]
+    if tree is not None and len(tree.world_points()):
+        pts.append(tree.world_points())
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    pad = 0.08 * float(np.max(hi - lo))
+    return lo - pad, hi + pad
+
+
+def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,  # noqa: C901 - to split
+                style: Style | None = None, play: bool = False, state_space: bool = True,
+                title: str | None = None, trajectory: Trajectory | None = None,
+                max_drawn: int = 400, loads: bool = True) -> Scene:
     """Draw a scenario, optionally a plan (as an animation) and a search tree.
 
     ``scenario`` is the TOML-shaped dict (default: the plan's ``scenario``); ``plan`` the plan
     JSON dict (or a value with ``to_dict()`` giving it, e.g. ``rrt_inhand.formats.plan.Plan``);
-    ``tree`` a :class:`SearchTree`, its JSON dict (:func:`rrt_inhand.formats.tree.tree_from_dict`) or a
-    value with ``to_dict()`` giving that dict. The object and pads are drawn
-    at the plan's first state (or the scenario's display start pose). ``play`` starts the
-    animation when the page opens (otherwise it waits at its first frame; the viewer's
-    "Open Controls" panel has play/pause and a time slider). ``state_space`` adds the tree's
-    state-space panels beside the world drawing.
+    ``tree`` a :class:`SearchTree`, its JSON dict (:func:`rrt_inhand.formats.tree.tree_from_dict`)
+    or a value with ``to_dict()`` giving that dict. The object and pads are drawn at the plan's
+    first state (or the scenario's display start pose). The animation runs on the executor's
+    clock (:func:`viz.plan.plan_times`; ``trajectory`` overrides it); ``play`` starts it when
+    the page opens. ``state_space`` adds the state-space panels (angle against grasp x and
+    grasp y, with ticks in deg and mm) beside the world drawing when there is a plan or a tree:
+    the tree faint in its mode colours, the plan bold, start and goal, and a marker that follows
+    the animation. ``loads`` draws, at the current step, the nominal and robust cones and the
+    predicted contact forces and gravity (:mod:`viz.loads`) for at most ``max_drawn`` steps.
     """
     style = style or Style()
     if plan is not None and not isinstance(plan, dict) and hasattr(plan, "to_dict"):
@@ -64,31 +123,18 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
     else:
         angle0, p_obj0 = geom.start_pose()
         grip0 = p_obj0 + rot2(angle0) @ geom.grasp_obj
+    world_lo, world_hi = _world_box(geom, frames, tree, angle0, p_obj0)
 
-    # world extent: the object at every drawn pose, the environment's points, the tree
-    pts = [geom.polygon_world(angle0, p_obj0)]
-    if frames is not None:
-        p_all = frames.object_origin_world()
-        idx = np.unique(np.linspace(0, frames.n_steps, min(frames.n_steps + 1, 200)).astype(int))
-        pts += [geom.polygon_world(float(frames.angles[i]), p_all[i]) for i in idx]
-    pts += [p[None] for _, p, _ in geom.surfaces] + [p[None] for _, p in geom.corners]
-    if tree is not None and len(tree.world_points()):
-        pts.append(tree.world_points())
-    allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    pad = 0.08 * float(np.max(hi - lo))
-    world_lo, world_hi = lo - pad, hi + pad
-
+    states = None if frames is None else np.column_stack([frames.angles, frames.grasps])
     panels = ()
     view_lo, view_hi = world_lo.copy(), world_hi.copy()
-    if tree is not None and state_space:
-        panels = state_panels(tree, world_lo, world_hi)
-        view_hi[0] = max(p.x1 for p in panels)
-        top, bottom = max(p.y1 for p in panels), min(p.y0 for p in panels)
-        h = top - bottom
-        if style.labels:  # room for the labels above and below the panels
-            top, bottom = top + 0.06 * h, bottom - 0.08 * h
-        view_hi[1], view_lo[1] = max(view_hi[1], top), min(view_lo[1], bottom)
+    if state_space and (tree is not None or frames is not None):
+        panels = state_panels(tree, world_lo, world_hi, states, geom.goal_angle)
+        top, bottom = panels
+        h = max(float(world_hi[1] - world_lo[1]), 0.5 * float(world_hi[0] - world_lo[0]))
+        view_hi[0] = top.x1 + 0.03 * h
+        view_hi[1] = max(view_hi[1], top.y1 + 0.03 * h)
+        view_lo[1] = min(view_lo[1], bottom.y0 - 0.16 * h)
     view = fit_view(view_lo, view_hi, style)
 
     canvas = Canvas()
@@ -99,17 +145,48 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,
     draw_gripper(canvas, geom, grip0, style)
     legend: list[tuple[str, int]] = []
     if tree is not None:
-        colors = draw_tree(canvas, tree, style, view.height_m, panels)
-        legend += [(str(m), c) for m, c in colors.items()]
-        if tree.solution:
-            legend.append(("solution", style.solution_color))
+        colors = draw_tree(canvas, tree, style, view.height_m, panels, solution_states=states)
+        legend += [(f"tree: {m}", faint(c)) for m, c in colors.items()]
+    elif panels:
+        draw_tree(canvas, SearchTree(np.zeros((0, 3)), np.zeros((0, 2), dtype=int), (), ()),
+                  style, view.height_m, panels, solution_states=states)
+    if panels:
+        draw_panel_axes(canvas, panels, style)
+        start_state = states[0] if states is not None else (
+            tree.vertices[0] if tree is not None and len(tree.vertices) else None)
+        draw_panel_markers(canvas, panels, style, start_state, geom.goal_angle, geom.goal_grasp)
+    if (tree is not None and tree.solution) or frames is not None:
+        legend.append(("plan" if frames is not None else "solution", style.solution_color))
+    if panels:
+        legend += [("start", style.start_color), ("goal angle", style.goal_color)]
     info: dict[str, Any] = {"world_box": (world_lo.tolist(), world_hi.tolist()),
                             "panels": panels, "start_pose": (angle0, p_obj0.tolist())}
     if frames is not None:
-        anim = draw_plan(canvas, geom, frames, style, view, seconds_per_step=seconds_per_step)
+        times = _plan_times(frames, trajectory)
+        step_loads_ = {}
+        if loads:
+            step_loads_ = plan_loads(scenario, frames, drawn_steps(frames.n_steps, max_drawn))
+        anim = draw_plan(canvas, geom, frames, style, view, times=times, max_drawn=max_drawn,
+                         loads=step_loads_, panels=panels)
         canvas.vis.set_animation(anim, play=play, repetitions=1)
-        info["n_steps"] = frames.n_steps
-        info["duration_s"] = frames.n_steps * seconds_per_step
+        info.update(n_steps=frames.n_steps, duration_s=float(times[-1]), times=times,
+                    angles=frames.angles, loads=step_loads_)
+        if panels:
+            legend.append(("current state", style.marker_color))
+        robust_label = "robust cone" if frames.robust else "planning cone (nominal)"
+        if step_loads_ and not frames.robust and any(ld.robust is not None
+                                                     for ld in step_loads_.values()):
+            robust_label = "robust cone (vertex rule)"
+        if step_loads_:
+            legend.append(("nominal cone", style.nominal_cone_color))
+        legend += [(robust_label, style.cone_color), ("gripper direction", style.direction_color)]
+        if step_loads_:
+            k = force_scale(step_loads_, geom)
+            legend += [(f"contact force ({1e3 * k:.1f} mm/N)", style.force_color),
+                       ("gravity", style.gravity_color)]
     name = title or geom.name or "rrt-inhand"
     return Scene(commands=canvas.commands, view=view, legend=tuple(legend), title=name,
                  background_color=style.background_color, info=info)
+
+
+__all__ = ["build_scene", "mode_colors", "plan_loads"]

@@ -17,9 +17,15 @@ from pathlib import Path
 from typing import Any
 
 import meshcat
+import numpy as np
 
 from .build import build_scene
 from .scene import Scene
+
+SIDE_PX = 240
+"""Width (px) of the page's right column: meshcat's Controls panel, then the legend."""
+BAR_PX = 40
+"""Height (px) of the playback bar under the drawing (pages with an animation)."""
 
 _TEMPLATE = """<!DOCTYPE html>
 <html>
@@ -27,23 +33,56 @@ _TEMPLATE = """<!DOCTYPE html>
 <meta charset="utf-8">
 <title>{title}</title>
 <style>
-body {{ margin: 0; background: {background}; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#rrt-legend {{ position: absolute; left: 8px; bottom: 8px; padding: 4px 8px;
-  font: 12px sans-serif; background: rgba(255, 255, 255, 0.85); border-radius: 3px; }}
+html, body {{ margin: 0; height: 100%; overflow: hidden; background: {background};
+  font: 12px sans-serif; }}
+#meshcat-pane {{ position: absolute; left: 0; top: 0; right: {side}px; bottom: {bar}px;
+  overflow: hidden; }}
+#rrt-side {{ position: absolute; top: 0; right: 0; bottom: 0; width: {side}px; overflow-y: auto;
+  background: #f4f4f4; border-left: 1px solid #ccc; box-sizing: border-box; }}
+#rrt-side .dg.main {{ position: static !important; width: 100% !important; }}
+#rrt-side .dg.main .close-button {{ width: 100% !important; position: relative !important; }}
+#rrt-legend {{ padding: 6px 8px; }}
 #rrt-legend span.sw {{ display: inline-block; width: 12px; height: 12px;
   margin-right: 4px; vertical-align: middle; }}
+#rrt-bar {{ position: absolute; left: 0; bottom: 0; right: {side}px; height: {bar}px;
+  display: {bar_display}; align-items: center; gap: 8px; padding: 0 8px; box-sizing: border-box;
+  border-top: 1px solid #ccc; background: #f4f4f4; }}
+#rrt-bar input[type=range] {{ flex: 1; }}
+#rrt-play {{ width: 56px; }}
+#rrt-time {{ font-variant-numeric: tabular-nums; white-space: nowrap; }}
 </style>
 </head>
 <body>
 <div id="meshcat-pane"></div>
-{legend}
+<div id="rrt-side">{legend}</div>
+<div id="rrt-bar"><button id="rrt-play">play</button>
+<input id="rrt-slider" type="range" min="0" max="{duration}" step="0.001" value="0">
+<span id="rrt-time"></span></div>
 <script>
 {mainjs}
 </script>
 <script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var pane = document.getElementById("meshcat-pane");
+var viewer = new MeshCat.Viewer(pane);
+var RRT = {{ bbox: {bbox}, fov: {fov}, margin: {margin}, times: {times}, angles: {angles},
+  steps: {steps} }};
 (function () {{
+  var side = document.getElementById("rrt-side");
+  side.insertBefore(viewer.gui.domElement, side.firstChild);
+  // the drawing's pane, not the window, sets the renderer size and the camera distance
+  var resize = viewer.set_3d_pane_size.bind(viewer);
+  viewer.set_3d_pane_size = function (w, h) {{
+    resize(w === undefined ? pane.offsetWidth : w, h === undefined ? pane.offsetHeight : h);
+  }};
+  window.rrtFit = function () {{
+    var w = Math.max(pane.offsetWidth, 1), h = Math.max(pane.offsetHeight, 1);
+    var sx = Math.max(RRT.bbox[2] - RRT.bbox[0], 1e-3), sy = Math.max(RRT.bbox[3] - RRT.bbox[1], 1e-3);
+    var half = 0.5 * Math.max(sy, sx / (w / h)) * (1 + 2 * RRT.margin);
+    var d = Math.max(half / Math.tan(RRT.fov * Math.PI / 360), 0.2);
+    viewer.handle_command({{type: "set_property", path: "/Cameras/default/rotated/<object>",
+                           property: "position", value: [0, d, 1e-5 * d]}});
+    viewer.set_3d_pane_size();
+  }};
   var commands = [
 {commands}
   ];
@@ -53,6 +92,43 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     for (var j = 0; j < s.length; j++) {{ bytes[j] = s.charCodeAt(j); }}
     viewer.handle_command_bytearray(bytes);
   }}
+  rrtFit();
+  window.addEventListener("resize", rrtFit);
+  var anim = viewer.animator;
+  // keep the last pose when the animation ends (meshcat rewinds to the start)
+  anim.update = function () {{
+    if (!this.playing) return;
+    this.mixer.update(this.clock.getDelta());
+    this.viewer.set_dirty();
+    this.display_progress(this.actions.reduce(function (a, x) {{ return Math.max(a, x.time); }}, 0));
+    if (this.actions.every(function (x) {{ return x.paused; }})) this.pause();
+  }};
+  var play = document.getElementById("rrt-play"), slider = document.getElementById("rrt-slider");
+  var label = document.getElementById("rrt-time");
+  var T = RRT.times.length ? RRT.times[RRT.times.length - 1] : 0;
+  function stepAt(t) {{
+    var lo = 0, hi = RRT.times.length - 1;
+    while (lo < hi) {{ var m = (lo + hi + 1) >> 1; if (RRT.times[m] <= t) lo = m; else hi = m - 1; }}
+    return lo;
+  }}
+  function show() {{
+    var t = anim.time || 0, k = stepAt(t);
+    slider.value = t;
+    label.textContent = "t " + t.toFixed(2) + " / " + T.toFixed(2) + " s   step " +
+      Math.min(k, RRT.steps) + " / " + RRT.steps + "   angle " + RRT.angles[k].toFixed(1) + " deg";
+    play.textContent = anim.playing ? "pause" : "play";
+    requestAnimationFrame(show);
+  }}
+  play.onclick = function () {{
+    if (anim.playing) {{ anim.pause(); return; }}
+    if ((anim.time || 0) >= T - 1e-6) {{ anim.reset(); }}
+    anim.play();
+  }};
+  slider.oninput = function () {{
+    if (anim.playing) anim.pause();
+    anim.seek(parseFloat(slider.value)); anim.display_progress(parseFloat(slider.value));
+  }};
+  if (RRT.times.length) requestAnimationFrame(show);
 {seek}}})();
 </script>
 </body>
@@ -77,25 +153,41 @@ def _legend_html(scene: Scene) -> str:
     return '<div id="rrt-legend">' + "<br>".join(rows) + "</div>"
 
 
+def _js_numbers(values: Any, digits: int = 6) -> str:
+    return "[" + ",".join(f"{float(v):.{digits}g}" for v in values) + "]"
+
+
 def static_html(scene: Scene, *, legend: bool = True, at_time: float | None = None) -> str:
     """The scene as one self-contained HTML page (str), viewable offline in a browser.
 
-    ``legend`` adds a small box (bottom left) with the title and the legend's colours.
-    ``at_time`` (s) opens the page paused at that time of the scene's animation (the
-    viewer's controls can still play it); ``None`` leaves the animation as the scene set it.
+    Layout: the drawing on the left; a right column ``SIDE_PX`` wide with meshcat's Controls
+    panel and, below it, the legend (``legend``: title and colours), so neither ever covers the
+    drawing; for an animated plan a playback bar (play/pause, time slider, time, step and
+    object angle on the executor's clock) under the drawing. The camera is refitted to the
+    pane's shape on load and on resize. ``at_time`` (s) opens the page paused at that time of
+    the animation; ``None`` leaves the animation as the scene set it (waiting or playing).
     """
     seek = ""
     if at_time is not None:
         if not at_time >= 0:
             raise ValueError(f"at_time: got {at_time!r}, expected a time >= 0 in s")
-        seek = (f"  viewer.animator.play(); viewer.animator.pause(); "
-                f"viewer.animator.seek({float(at_time)!r});\n")
+        seek = (f"  anim.play(); anim.pause(); anim.seek({float(at_time)!r}); "
+                f"anim.display_progress({float(at_time)!r});\n")
     blobs = ",\n".join(f'"{base64.b64encode(data).decode("ascii")}"'
                        for _, _, data in scene.commands)
-    return _TEMPLATE.format(title=html.escape(scene.title),
-                            background=f"#{scene.background_color:06x}",
-                            legend=_legend_html(scene) if legend else "",
-                            mainjs=_viewer_js(), commands=blobs, seek=seek)
+    times = scene.info.get("times")
+    has_anim = times is not None and len(times) > 1
+    (x0, y0), (x1, y1) = scene.view.bbox
+    angles = np.degrees(scene.info.get("angles", [])) if has_anim else []
+    return _TEMPLATE.format(
+        title=html.escape(scene.title), background=f"#{scene.background_color:06x}",
+        legend=_legend_html(scene) if legend else "", mainjs=_viewer_js(), commands=blobs,
+        seek=seek, side=SIDE_PX, bar=BAR_PX if has_anim else 0,
+        bar_display="flex" if has_anim else "none",
+        duration=f"{float(times[-1]):.6f}" if has_anim else "0",
+        bbox=_js_numbers([x0, y0, x1, y1], 9), fov=f"{scene.view.fov_deg:.9g}",
+        margin=f"{scene.view.margin:.9g}", times=_js_numbers(times if has_anim else [], 9),
+        angles=_js_numbers(angles, 6), steps=int(scene.info.get("n_steps", 0)))
 
 
 def write_static_html(scene: Scene, path: str | os.PathLike[str], *, legend: bool = True,

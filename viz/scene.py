@@ -60,6 +60,14 @@ class Style:
     contact_color: int = 0xFF8C00
     cone_color: int = 0x2CA02C
     cone_opacity: float = 0.45
+    nominal_cone_color: int = 0x8C8C8C
+    nominal_cone_opacity: float = 0.3
+    force_color: int = 0xD62728
+    gravity_color: int = 0xF0A000
+    start_color: int = 0x009E73
+    goal_color: int = 0x7F3FBF
+    marker_color: int = 0x000000
+    axis_color: int = 0x505050
     direction_color: int = 0x000000
     mode_palette: tuple[int, ...] = DEFAULT_PALETTE
     solution_color: int = 0xE6007E
@@ -78,7 +86,9 @@ class Style:
     def __post_init__(self) -> None:
         for name in ("object_color", "outline_color", "environment_color", "corner_color",
                      "pad_color", "contact_color", "cone_color", "direction_color",
-                     "solution_color", "panel_color", "background_color"):
+                     "solution_color", "panel_color", "background_color", "nominal_cone_color",
+                     "force_color", "gravity_color", "start_color", "goal_color", "marker_color",
+                     "axis_color"):
             _check_color(name, getattr(self, name))
         palette = tuple(self.mode_palette)
         if not palette:
@@ -86,8 +96,9 @@ class Style:
         for c in palette:
             _check_color("mode_palette", c)
         object.__setattr__(self, "mode_palette", palette)
-        if not 0.0 < self.cone_opacity <= 1.0:
-            raise ValueError(f"Style.cone_opacity: got {self.cone_opacity!r}, expected (0, 1]")
+        for name in ("cone_opacity", "nominal_cone_opacity"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"Style.{name}: got {getattr(self, name)!r}, expected (0, 1]")
         for name in ("object_depth", "pad_thickness", "solution_width", "fov_deg", "aspect"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"Style.{name}: got {getattr(self, name)!r}, expected > 0")
@@ -121,13 +132,21 @@ class SceneView:
 
     ``center`` (m, world x-y) is the point at the viewer origin, ``distance`` (m) the camera's
     height above the plane z = 0, ``fov_deg`` the vertical field of view, ``bbox`` the fitted
-    world box ``((xmin, ymin), (xmax, ymax))``.
+    world box ``((xmin, ymin), (xmax, ymax))``, ``margin`` the fraction kept around it.
+    A static page refits the distance to its pane's shape (:meth:`for_aspect`, the same
+    formula in JavaScript), so nothing is cut off in a narrow window.
     """
 
     center: tuple[float, float]
     distance: float
     fov_deg: float
     bbox: tuple[tuple[float, float], tuple[float, float]]
+    margin: float = 0.06
+
+    def for_aspect(self, aspect: float) -> SceneView:
+        """The same view refitted for a pane of width/height ``aspect``."""
+        lo, hi = np.array(self.bbox[0]), np.array(self.bbox[1])
+        return _fit(lo, hi, aspect, self.fov_deg, self.margin)
 
     def project(self, points: np.ndarray, width: int, height: int) -> np.ndarray:
         """Pixel coordinates (u right, v down; (n, 2)) of world points in a width x height page.
@@ -150,17 +169,22 @@ class SceneView:
 def fit_view(bbox_min: np.ndarray, bbox_max: np.ndarray, style: Style,
              margin: float = 0.06) -> SceneView:
     """The :class:`SceneView` that shows the world box with ``margin`` (fraction) around it."""
-    lo = np.asarray(bbox_min, dtype=float)
-    hi = np.asarray(bbox_max, dtype=float)
+    return _fit(np.asarray(bbox_min, dtype=float), np.asarray(bbox_max, dtype=float),
+                style.aspect, style.fov_deg, margin)
+
+
+def _fit(lo: np.ndarray, hi: np.ndarray, aspect: float, fov_deg: float,
+         margin: float) -> SceneView:
     size = np.maximum(hi - lo, 1e-3)
-    half_h = 0.5 * max(size[1], size[0] / style.aspect) * (1.0 + 2.0 * margin)
-    distance = half_h / math.tan(math.radians(0.5 * style.fov_deg))
+    half_h = 0.5 * max(size[1], size[0] / aspect) * (1.0 + 2.0 * margin)
+    distance = half_h / math.tan(math.radians(0.5 * fov_deg))
     # the nearest drawing sits a few cm in front of z = 0; keep the camera well behind it
     distance = max(distance, 0.2)
     c = 0.5 * (lo + hi)
     return SceneView(center=(float(c[0]), float(c[1])), distance=float(distance),
-                     fov_deg=style.fov_deg,
-                     bbox=((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1]))))
+                     fov_deg=float(fov_deg),
+                     bbox=((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1]))),
+                     margin=float(margin))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -348,15 +372,86 @@ class _TextTexture(mg.Texture):
                 "font_size": self.font_size, "font_face": self.font_face}
 
 
-def draw_label(node: Any, text: str, center: np.ndarray, size: float, z: float) -> None:
-    """A text label: a thin square (side ``size``, m) textured with ``text``, centred there.
+_FONT_PX = 44  # font size of a label on the viewer's 256 px text canvas
+_CHAR_EM = 0.56  # mean advance of a sans-serif character, in font sizes
 
-    The viewer centres the text horizontally on the square and puts its baseline on the
-    square's middle line, shrinking the font until the text fits the width.
+
+def _font_px(text: str) -> int:
+    """The font size (px) the viewer ends up with: it shrinks until the text fits 256 px."""
+    return max(6, min(_FONT_PX, int(256.0 / (_CHAR_EM * max(len(text), 1)))))
+
+
+def label_width(text: str, height: float) -> float:
+    """Approximate width (m) of ``text`` drawn by :func:`draw_label` with font size ``height``."""
+    return _CHAR_EM * len(text) * height
+
+
+def draw_label(node: Any, text: str, center: np.ndarray, height: float, z: float,
+               angle: float = 0.0, color: str = "black") -> None:
+    """A text label with font size ``height`` (m) whose text is centred on ``center`` (m),
+    turned by ``angle`` (rad, CCW).
+
+    The viewer draws the text (meshcat's ``_text`` texture) on a 256 px square canvas, centred
+    horizontally with its baseline on the middle line, shrinking the font to fit; the square is
+    sized so that the font comes out ``height`` tall and shifted so the text's middle lands on
+    ``center``. Labels neither write depth nor hide what lies behind their empty part.
     """
-    node.set_object(mg.Box([size, size, 1e-5]),
-                    mg.MeshBasicMaterial(map=_TextTexture(text), transparent=True, side=0))
-    node.set_transform(mtf.translation_matrix([float(center[0]), float(center[1]), z]))
+    side = height * 256.0 / _font_px(text)
+    up = np.array([-math.sin(angle), math.cos(angle)])
+    c = np.asarray(center, dtype=float) - 0.33 * height * up
+    m = mtf.rotation_matrix(angle, [0.0, 0.0, 1.0])
+    m[0, 3], m[1, 3], m[2, 3] = float(c[0]), float(c[1]), z
+    node.set_object(mg.Box([side, side, 1e-5]),
+                    mg.MeshBasicMaterial(map=_TextTexture(text, font_face="sans-serif"),
+                                         transparent=True, side=0, depthWrite=False))
+    node.set_transform(m)
+
+
+def disc_mesh(radius: float, z: float, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A filled disc of ``radius`` (m) centred at the origin, at depth ``z``."""
+    return wedge_mesh(0.0, 2.0 * math.pi, radius, z, max_step=2.0 * math.pi / n)
+
+
+def ring_mesh(r_out: float, r_in: float, z: float, n: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """An annulus between ``r_in`` and ``r_out`` (m) around the origin, at depth ``z``."""
+    a = 2.0 * math.pi * np.arange(n) / n
+    ring = np.vstack([np.column_stack([r_out * np.cos(a), r_out * np.sin(a), np.full(n, z)]),
+                      np.column_stack([r_in * np.cos(a), r_in * np.sin(a), np.full(n, z)])])
+    i = np.arange(n)
+    j = (i + 1) % n
+    faces = np.vstack([np.column_stack([i, j, j + n]), np.column_stack([i, j + n, i + n])])
+    return ring, faces.astype(np.uint32)
+
+
+def arrow_mesh(tail: np.ndarray, vec: np.ndarray, width: float, z: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """An arrow from ``tail`` along ``vec`` (m): a shaft ``width`` wide and a head 3 widths wide
+    and at most 4 widths (or half the arrow) long. Empty for a zero vector."""
+    length = float(np.linalg.norm(vec))
+    if length < 1e-12:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint32)
+    u = np.asarray(vec, dtype=float) / length
+    nrm = np.array([-u[1], u[0]])
+    head = min(4.0 * width, 0.5 * length)
+    t = np.asarray(tail, dtype=float)
+    b = t + (length - head) * u
+    tip = t + length * u
+    p = np.array([t - 0.5 * width * nrm, t + 0.5 * width * nrm, b + 0.5 * width * nrm,
+                  b - 0.5 * width * nrm, b - 1.5 * width * nrm, b + 1.5 * width * nrm, tip])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [4, 6, 5]], dtype=np.uint32)
+    return np.column_stack([p, np.full(len(p), z)]), faces
+
+
+def merge_meshes(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """One mesh of several ``(points, faces)`` meshes."""
+    pts, faces, base = [], [], 0
+    for p, f in parts:
+        pts.append(p)
+        faces.append(f + base)
+        base += len(p)
+    if not pts:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint32)
+    return np.vstack(pts), np.vstack(faces).astype(np.uint32)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -369,7 +464,8 @@ class ScenarioGeometry:
 
     ``vertices_obj`` (n, 2) object frame; ``grasp_obj`` the grasp centre (object frame);
     ``surfaces`` ``(name, point_world, normal_world)``; ``corners`` ``(name, point_world)``;
-    ``contacts`` the starting mode's contact dicts; ``start_angle`` rad; ``anchor`` optional.
+    ``contacts`` the starting mode's contact dicts; ``start_angle`` rad; ``anchor`` optional;
+    ``goal_angle`` (rad) and ``goal_grasp`` (m, object frame) the task's goal, if any.
     """
 
     vertices_obj: np.ndarray
@@ -381,6 +477,8 @@ class ScenarioGeometry:
     start_angle: float
     anchor: np.ndarray | None = None
     name: str = ""
+    goal_angle: float | None = None
+    goal_grasp: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         v = np.asarray(self.vertices_obj, dtype=float)
@@ -407,7 +505,8 @@ class ScenarioGeometry:
             contacts=tuple(c.to_dict() for c in scn.mode.contacts),
             start_angle=scn.task.start_angle,
             anchor=None if scn.task.anchor is None else np.array(scn.task.anchor),
-            name=scn.name)
+            name=scn.name, goal_angle=scn.task.goal_angle,
+            goal_grasp=None if scn.task.goal_grasp is None else np.array(scn.task.goal_grasp))
 
     def surface(self, name: str, key: str) -> tuple[np.ndarray, np.ndarray]:
         """Point and normal (world) of surface ``name``; ``key`` names the referring key."""

@@ -13,14 +13,24 @@ from __future__ import annotations
 import math
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import meshcat.geometry as mg
+import meshcat.transformations as mtf
 import numpy as np
 
 from rrt_inhand.formats.tree import SearchTree
 
-from .scene import Canvas, Style, draw_label, hex_to_rgb, ribbon_mesh, segments_object
+from .scene import (
+    Canvas,
+    Style,
+    disc_mesh,
+    draw_label,
+    hex_to_rgb,
+    label_width,
+    ribbon_mesh,
+    ring_mesh,
+    segments_object,
+)
 
 
 def mode_colors(modes: Sequence[Hashable], palette: Sequence[int]) -> dict[Hashable, int]:
@@ -67,42 +77,90 @@ def _padded_range(x: np.ndarray, min_span: float) -> tuple[float, float]:
     return mid - 0.55 * span, mid + 0.55 * span
 
 
-def state_panels(tree: SearchTree, world_lo: np.ndarray, world_hi: np.ndarray,
-                 gap_fraction: float = 0.12) -> tuple[StatePanel, StatePanel]:
-    """The two state-space panels (gx on top, gy below) to the right of the world box.
+def nice_ticks(lo: float, hi: float, target: int = 5) -> np.ndarray:
+    """Round tick values (1, 2, 2.5 or 5 times a power of ten apart) inside ``[lo, hi]``."""
+    span = hi - lo
+    if not span > 0:
+        return np.array([lo])
+    raw = span / max(target, 1)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1.0, 2.0, 2.5, 5.0, 10.0) if m * mag >= raw)
+    first = math.ceil(lo / step - 1e-9) * step
+    ticks = np.arange(first, hi + 1e-9 * step, step)
+    return np.round(ticks / step) * step
 
-    The two panels and the gap between them form a square block as tall as the world box (at
-    least half as tall as the box is wide), centred on it vertically, so state space and world
-    appear at similar sizes.
+
+def _tick_text(values: np.ndarray) -> list[str]:
+    """Tick labels with the fewest decimals that tell the values apart."""
+    for dec in range(0, 4):
+        texts = [f"{v:.{dec}f}" for v in values]
+        if len(set(texts)) == len(texts) and np.allclose([float(t) for t in texts], values,
+                                                         atol=1e-9 + 1e-6 * np.ptp(values)):
+            return [t.replace("-0" if dec == 0 else "-0.", "0" if dec == 0 else "0.")
+                    if float(t) == 0 else t for t in texts]
+    return [f"{v:.3g}" for v in values]
+
+
+PANEL_LEFT = 0.24
+"""Room (fraction of the panel block's height) left of the panels for tick numbers and titles."""
+PANEL_GAP = 0.13
+PANEL_BOTTOM = 0.15
+
+
+def state_panels(tree: SearchTree | None, world_lo: np.ndarray, world_hi: np.ndarray,
+                 states: np.ndarray | None = None, goal_angle: float | None = None
+                 ) -> tuple[StatePanel, StatePanel]:
+    """The two state-space panels (grasp x on top, grasp y below) to the right of the world box.
+
+    The panels, the gap between them and their axes form a block as tall as the world box (at
+    least half as tall as the box is wide), centred on it vertically. The ranges cover the
+    tree's vertices, the ``states`` (n, 3) ``[phi, gx, gy]`` (e.g. a plan's) and the goal angle.
     """
     height = max(float(world_hi[1] - world_lo[1]), 0.5 * float(world_hi[0] - world_lo[0]))
     y_mid = 0.5 * float(world_lo[1] + world_hi[1])
-    gap = gap_fraction * height
-    x0 = float(world_hi[0]) + 1.5 * gap
-    x1 = x0 + height
-    ph = 0.5 * (height - gap)
-    if len(tree.vertices):
-        a0, a1 = _padded_range(tree.vertices[:, 0], math.radians(1.0))
-        gx = _padded_range(tree.vertices[:, 1], 1e-3)
-        gy = _padded_range(tree.vertices[:, 2], 1e-3)
+    pts = [np.zeros((0, 3))]
+    if tree is not None and len(tree.vertices):
+        pts.append(np.asarray(tree.vertices, dtype=float)[:, :3])
+    if states is not None and len(states):
+        pts.append(np.asarray(states, dtype=float)[:, :3])
+    allp = np.concatenate(pts)
+    if len(allp):
+        angles = allp[:, 0] if goal_angle is None else np.append(allp[:, 0], goal_angle)
+        a0, a1 = _padded_range(angles, math.radians(1.0))
+        gx = _padded_range(allp[:, 1], 1e-3)
+        gy = _padded_range(allp[:, 2], 1e-3)
     else:
         a0, a1, gx, gy = 0.0, 1.0, (0.0, 1.0), (0.0, 1.0)
-    bottom = y_mid - 0.5 * height
-    return (StatePanel(x0, x1, bottom + ph + gap, bottom + height, a0, a1, gx[0], gx[1], 0),
+    gap = PANEL_GAP * height
+    x0 = float(world_hi[0]) + PANEL_LEFT * height + 0.04 * height
+    x1 = x0 + 1.1 * height
+    bottom = y_mid - 0.5 * height + PANEL_BOTTOM * height
+    ph = 0.5 * (height - PANEL_BOTTOM * height - gap)
+    return (StatePanel(x0, x1, bottom + ph + gap, bottom + 2 * ph + gap, a0, a1, gx[0], gx[1], 0),
             StatePanel(x0, x1, bottom, bottom + ph, a0, a1, gy[0], gy[1], 1))
 
 
+def faint(color: int, amount: float = 0.5) -> int:
+    """``color`` mixed with white (``amount`` of white): how tree edges are drawn."""
+    rgb = hex_to_rgb(color) * (1.0 - amount) + amount
+    r, g, b = (int(round(255 * x)) for x in rgb)
+    return r << 16 | g << 8 | b
+
+
 def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float,
-              panels: Sequence[StatePanel] = ()) -> dict[Hashable, int]:
+              panels: Sequence[StatePanel] = (), solution_states: np.ndarray | None = None
+              ) -> dict[Hashable, int]:
     """Draw the tree in the world and in the given state-space panels; return mode colours.
 
-    World: the grasp-centre path of every edge as line segments in the edge's mode colour, at
-    ``style.z_tree``; the solution path as a ribbon ``style.solution_width * view_height``
-    wide in ``style.solution_color``. Panels: each edge as a straight segment between its end
-    states, a grey frame, and (``style.labels``) axis labels.
+    World: the grasp-centre path of every edge as line segments in a faint version of the
+    edge's mode colour (:func:`faint`), at ``style.z_tree``; the solution path as a ribbon
+    ``style.solution_width * view_height`` wide in ``style.solution_color``. Panels: each edge
+    as a straight faint segment between its end states, the vertices as dots, and the solution
+    (``solution_states`` when given, e.g. the plan's, else the tree's) as a ribbon; the faint
+    edges lie over the ribbon so that edges along the solution stay visible.
     """
     colors = mode_colors(tree.edge_modes, style.mode_palette)
-    rgb = {m: hex_to_rgb(c) for m, c in colors.items()}
+    rgb = {m: hex_to_rgb(faint(c)) for m, c in colors.items()}
     edge_rgb = (np.array([rgb[m] for m in tree.edge_modes]) if tree.edge_modes
                 else np.zeros((0, 3)))
     node = canvas.root["tree"]
@@ -116,52 +174,116 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
         a = np.concatenate([p[:-1] for p in tree.edge_paths if len(p) > 1])
         b = np.concatenate([p[1:] for p in tree.edge_paths if len(p) > 1])
         col = np.repeat(edge_rgb, counts, axis=0)
-        node["world"]["edges"].set_object(segments_object(a, b, col, z))
+        node["world"]["edges"].set_object(segments_object(a, b, col, z + 3e-4))
     if sol:
         parts = [tree.edge_paths[i] if fwd else tree.edge_paths[i][::-1] for i, fwd in sol]
         parts = [p for p in parts if len(p)]
         if parts:
-            pts, faces = ribbon_mesh(np.concatenate(parts), width, z + 3e-4)
+            pts, faces = ribbon_mesh(np.concatenate(parts), width, z)
             if len(faces):
                 node["world"]["solution"].set_object(
                     mg.TriangularMeshGeometry(pts, faces),
                     mg.MeshBasicMaterial(color=style.solution_color))
 
-    # state space panels
-    for k, panel in enumerate(panels):
+    if solution_states is None and len(tree.solution) > 1:
+        solution_states = tree.vertices[list(tree.solution)]
+    for panel in panels:
         pn = node["state_space"][("gx", "gy")[panel.component]]
-        frame = np.array([[panel.x0, panel.y0], [panel.x1, panel.y0], [panel.x1, panel.y1],
-                          [panel.x0, panel.y1]])
-        grey = np.tile(hex_to_rgb(style.panel_color), (4, 1))
-        pn["frame"].set_object(segments_object(frame, np.roll(frame, -1, axis=0), grey, z))
         if len(tree.edges):
             pa = panel.map(tree.vertices[tree.edges[:, 0]])
             pb = panel.map(tree.vertices[tree.edges[:, 1]])
-            pn["edges"].set_object(segments_object(pa, pb, edge_rgb, z))
-        if len(tree.solution) > 1:
-            pts, faces = ribbon_mesh(panel.map(tree.vertices[list(tree.solution)]), width,
-                                     z + 3e-4)
+            pn["edges"].set_object(segments_object(pa, pb, edge_rgb, z + 3e-4))
+            dots = np.column_stack([panel.map(tree.vertices), np.full(len(tree.vertices),
+                                                                      z + 4e-4)])
+            vcol = np.tile(hex_to_rgb(faint(style.panel_color, 0.3)), (len(dots), 1))
+            pn["vertices"].set_object(mg.Points(
+                mg.PointsGeometry(dots.T.astype(np.float32), vcol.T.astype(np.float32)),
+                mg.PointsMaterial(size=width / math.tan(math.radians(0.5 * style.fov_deg)),
+                                  color=0xFFFFFF)))
+        if solution_states is not None and len(solution_states) > 1:
+            pts, faces = ribbon_mesh(panel.map(solution_states), 0.6 * width, z)
             if len(faces):
                 pn["solution"].set_object(mg.TriangularMeshGeometry(pts, faces),
                                           mg.MeshBasicMaterial(color=style.solution_color))
-        if style.labels:
-            _panel_labels(pn, panel, view_height, z, bottom=(k == len(panels) - 1))
     return colors
 
 
-def _panel_labels(node: Any, panel: StatePanel, view_height: float, z: float,
-                  bottom: bool) -> None:
-    size = 0.16 * view_height  # text about 0.025 view heights tall
-    name = ("grasp x", "grasp y")[panel.component]
-    text = f"{name} [mm]  {1e3 * panel.g0:.1f} .. {1e3 * panel.g1:.1f}"
-    draw_label(node["label_g"], text,
-               np.array([0.5 * (panel.x0 + panel.x1), panel.y1 + 0.02 * view_height]),
-               size, z)
-    if bottom:
-        text = f"angle [deg]  {math.degrees(panel.a0):.1f} .. {math.degrees(panel.a1):.1f}"
-        draw_label(node["label_a"], text,
-                   np.array([0.5 * (panel.x0 + panel.x1), panel.y0 - 0.05 * view_height]),
-                   size, z)
+def draw_panel_axes(canvas: Canvas, panels: Sequence[StatePanel], style: Style) -> None:
+    """Frames, ticks, tick numbers (deg, mm) and axis titles of the state-space panels.
+
+    Nodes: ``tree/state_space/<gx|gy>/frame``, ``.../ticks``, ``.../tick_a<i>`` (angle numbers),
+    ``.../tick_g<i>`` (grasp numbers), ``.../title_g`` (the grasp axis, rotated) and, below the
+    bottom panel, ``.../title_a``.
+    """
+    z = style.z_tree
+    for k, panel in enumerate(panels):
+        pn = canvas.root["tree"]["state_space"][("gx", "gy")[panel.component]]
+        h = panel.y1 - panel.y0
+        big = max(h, 0.5 * (panel.x1 - panel.x0))
+        text_h = 0.095 * big
+        tick = 0.035 * big
+        frame = np.array([[panel.x0, panel.y0], [panel.x1, panel.y0], [panel.x1, panel.y1],
+                          [panel.x0, panel.y1]])
+        a_t = nice_ticks(math.degrees(panel.a0), math.degrees(panel.a1), 6)
+        g_t = nice_ticks(1e3 * panel.g0, 1e3 * panel.g1, 4)
+        ua = panel.x0 + (np.radians(a_t) - panel.a0) / (panel.a1 - panel.a0) * (panel.x1 - panel.x0)
+        vg = panel.y0 + (1e-3 * g_t - panel.g0) / (panel.g1 - panel.g0) * h
+        seg_a = [frame[i] for i in range(4)]
+        seg_b = [frame[(i + 1) % 4] for i in range(4)]
+        for u in ua:
+            seg_a.append(np.array([u, panel.y0]))
+            seg_b.append(np.array([u, panel.y0 - tick]))
+        for v in vg:
+            seg_a.append(np.array([panel.x0, v]))
+            seg_b.append(np.array([panel.x0 - tick, v]))
+        dark = np.tile(hex_to_rgb(style.axis_color), (len(seg_a), 1))
+        pn["frame"].set_object(segments_object(np.array(seg_a), np.array(seg_b), dark, z))
+        for i, (u, text) in enumerate(zip(ua, _tick_text(a_t), strict=True)):
+            draw_label(pn[f"tick_a{i}"], text, np.array([u, panel.y0 - tick - 0.75 * text_h]),
+                       text_h, z)
+        for i, (v, text) in enumerate(zip(vg, _tick_text(g_t), strict=True)):
+            w = label_width(text, text_h)
+            draw_label(pn[f"tick_g{i}"], text,
+                       np.array([panel.x0 - 1.5 * tick - 0.5 * w, v - 0.35 * text_h]), text_h, z)
+        name = ("grasp x (mm)", "grasp y (mm)")[panel.component]
+        draw_label(pn["title_g"], name,
+                   np.array([panel.x0 - 1.5 * tick - label_width("-00.0", text_h) - 0.6 * text_h,
+                             0.5 * (panel.y0 + panel.y1)]), text_h, z, angle=0.5 * math.pi)
+        if k == len(panels) - 1:
+            draw_label(pn["title_a"], "object angle (deg)",
+                       np.array([0.5 * (panel.x0 + panel.x1),
+                                 panel.y0 - tick - 2.1 * text_h]), text_h, z)
+
+
+def draw_panel_markers(canvas: Canvas, panels: Sequence[StatePanel], style: Style,
+                       start: np.ndarray | None, goal_angle: float | None,
+                       goal_grasp: np.ndarray | None = None) -> None:
+    """Start (a disc at the state ``[phi, gx, gy]``) and goal (a line at the goal angle, and a
+    ring at the goal grasp when the task has one) in every panel: nodes
+    ``tree/state_space/<gx|gy>/start`` and ``.../goal``."""
+    z = style.z_front
+    for panel in panels:
+        pn = canvas.root["tree"]["state_space"][("gx", "gy")[panel.component]]
+        r = 0.045 * (panel.y1 - panel.y0)
+        if start is not None:
+            c = panel.map(np.asarray(start, dtype=float)[None])[0]
+            pts, faces = disc_mesh(r, z)
+            pn["start"].set_object(mg.TriangularMeshGeometry(pts, faces),
+                                   mg.MeshBasicMaterial(color=style.start_color))
+            pn["start"].set_transform(mtf.translation_matrix([c[0], c[1], 0.0]))
+        if goal_angle is not None and panel.a0 <= goal_angle <= panel.a1:
+            u = panel.x0 + (goal_angle - panel.a0) / (panel.a1 - panel.a0) * (panel.x1 - panel.x0)
+            w = 0.2 * r
+            line = np.array([[u, panel.y0], [u, panel.y1]])
+            pts, faces = ribbon_mesh(line, w, z - 1e-4)
+            pn["goal"]["line"].set_object(mg.TriangularMeshGeometry(pts, faces),
+                                          mg.MeshBasicMaterial(color=style.goal_color))
+            if goal_grasp is not None:
+                g = panel.map(np.array([[goal_angle, goal_grasp[0], goal_grasp[1]]]))[0]
+                pts, faces = ring_mesh(1.2 * r, 0.8 * r, z)
+                pn["goal"]["grasp"].set_object(mg.TriangularMeshGeometry(pts, faces),
+                                               mg.MeshBasicMaterial(color=style.goal_color))
+                pn["goal"]["grasp"].set_transform(mtf.translation_matrix([g[0], g[1], 0.0]))
 
 
 def synthetic_pivot_tree(n_edges: int, seed: int = 0, *, start_angle: float = math.radians(89.0),
