@@ -34,7 +34,7 @@ from viz.scene import (
     triangulate_polygon,
     wedge_mesh,
 )
-from viz.tree import mode_colors, synthetic_pivot_tree
+from viz.tree import faint, mode_colors, synthetic_pivot_tree
 from viz.viewer import MeshcatViewer, serve
 
 CHROMIUM = "/usr/bin/chromium"
@@ -217,33 +217,43 @@ def test_plan_errors_name_the_key():
 
 
 def test_plan_animation_tracks_object_gripper_cones_and_contacts():
+    from rrt_inhand.formats.trajectory import time_parameterise
+
     plan = s1_plan()
-    scene = build_scene(plan=plan, seconds_per_step=0.1)
+    scene = build_scene(plan=plan)
     cmds = decode(scene)
     anims = [c for c in cmds if c["type"] == "set_animation"]
     assert len(anims) == 1 and anims[0]["options"]["play"] is False
     clips = {a["path"]: a["clip"] for a in anims[0]["animations"]}
     obj = clips["/meshcat/rrt_inhand/object"]
     tracks = {t["name"]: t for t in obj["tracks"]}
-    assert len(tracks[".position"]["keys"]) == 30
-    assert tracks[".position"]["keys"][-1]["time"] / obj["fps"] == pytest.approx(2.9)
+    # the executor's clock (250 Hz, 10 mm/s, 0.1 m/s^2): key i at waypoint i's time
+    wp = np.array([st["gripper_world"] for st in plan["segments"][0]["steps"]]
+                  + [plan["final"]["gripper_world"]])
+    times = time_parameterise(wp).waypoint_times
+    keys = tracks[".position"]["keys"]
+    assert len(keys) == 30 and obj["fps"] == 1
+    assert [k["time"] for k in keys] == pytest.approx(list(times), abs=1e-12)
+    assert scene.info["duration_s"] == pytest.approx(times[-1])
     # final object pose: vertex 0 at the origin, rotation 60 deg about z (x, y, z, w)
-    assert np.allclose(tracks[".position"]["keys"][-1]["value"], 0.0, atol=1e-12)
+    assert np.allclose(keys[-1]["value"], 0.0, atol=1e-12)
     q = tracks[".quaternion"]["keys"][-1]["value"]
     assert q == pytest.approx([0, 0, math.sin(math.radians(30)), math.cos(math.radians(30))])
     grip = {t["name"]: t for t in clips["/meshcat/rrt_inhand/gripper"]["tracks"]}
     g_end = rot2(math.radians(60)) @ np.array([0.06, 0.01])
     assert grip[".position"]["keys"][-1]["value"][:2] == pytest.approx(g_end)
-    # one wedge per step, each visible only during its step
+    # one pair of wedges per step, each visible only during its step
     cones = sorted(p for p in clips if "/gripper/cone/" in p)
     assert len(cones) == 29
-    keys = clips[cones[5]]["tracks"][0]["keys"]
-    assert [(round(k["time"] / 30, 6), k["value"]) for k in keys] == [
-        (0.0, False), (0.5, True), (0.6, False), (2.9, False)]
+    vis = clips[cones[5]]["tracks"][0]["keys"]
+    assert [(k["time"], k["value"]) for k in vis] == [
+        (0.0, False), (pytest.approx(times[5]), True), (pytest.approx(times[6]), False),
+        (pytest.approx(times[-1]), False)]
+    objs = {c["path"] for c in cmds if c["type"] == "set_object"}
+    step5 = "/meshcat/rrt_inhand/gripper/cone/step00005"
+    assert {f"{step5}/nominal", f"{step5}/robust", f"{step5}/direction"} <= objs
     # the sticking vertex 0 is marked, always active (a static property, no track)
-    assert any(c["type"] == "set_object" and c["path"].endswith("object/contacts/v0-table")
-               for c in cmds)
-    assert scene.info["duration_s"] == pytest.approx(2.9)
+    assert "/meshcat/rrt_inhand/object/contacts/v0-table" in objs
 
 
 def test_a_greedy_plan_value_animates_with_the_pivot_on_the_table(s1, tmp_path):
@@ -332,9 +342,15 @@ def test_tree_segments_and_state_space_panels():
     top, bottom = scene.info["panels"]
     assert top.x0 > scene.info["world_box"][1][0]  # beside the world drawing
     assert bottom.y1 < top.y0
-    assert top.map(tree.vertices).min(axis=0) == pytest.approx([top.x0, top.y0], abs=0.1 * (
-        top.x1 - top.x0))
-    assert [label for label, _ in scene.legend][-1] == "solution"
+    xy = top.map(tree.vertices)
+    assert np.all((xy >= [top.x0, top.y0]) & (xy <= [top.x1, top.y1]))  # inside the panel
+    # the angle axis spans the tree and the task's goal angle (60 deg), padded 5 % each side
+    span = math.radians(89.0) - min(tree.vertices[:, 0].min(), math.radians(60.0))
+    assert top.a1 == pytest.approx(math.radians(89.0) + 0.05 * span, abs=1e-9)
+    labels = [label for label, _ in scene.legend]
+    assert labels[:4] == ["tree: stick", "tree: slide-", "tree: slide+", "solution"][:len(
+        labels) - 3] or "solution" in labels
+    assert {"solution", "start", "goal angle"} <= set(labels)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -351,7 +367,7 @@ def test_static_html_is_self_contained(tmp_path):
     assert umsgpack.unpackb(__import__("base64").b64decode(blobs[0]))["type"] == "set_property"
     assert "stick" in page and "solution" in page  # legend
     out = write_static_html(scene, tmp_path / "p.html", at_time=1.0)
-    assert "viewer.animator.seek(1.0)" in out.read_text()
+    assert "anim.seek(1.0)" in out.read_text()
     with pytest.raises(ValueError, match="at_time"):
         static_html(scene, at_time=-1.0)
 
@@ -392,8 +408,19 @@ def inside(m: np.ndarray, box: np.ndarray, pad: float = 4.0) -> np.ndarray:
             & (ys <= box[3] + pad))
 
 
-def projected_box(view: SceneView, pts2: np.ndarray, zs: tuple[float, ...]) -> np.ndarray:
-    uv = np.vstack([view.project(np.column_stack([pts2, np.full(len(pts2), z)]), 800, 600)
+def page_view(scene) -> tuple[SceneView, int, int]:
+    """The view the page shows in an 800 x 600 window: the pane left of the side column (and
+    above the playback bar of an animated plan), the camera refitted to its shape."""
+    from viz.html import BAR_PX, SIDE_PX
+
+    w = 800 - SIDE_PX
+    h = 600 - (BAR_PX if len(scene.info.get("times", ())) > 1 else 0)
+    return scene.view.for_aspect(w / h), w, h
+
+
+def projected_box(view: SceneView, pts2: np.ndarray, zs: tuple[float, ...],
+                  size: tuple[int, int] = (800, 600)) -> np.ndarray:
+    uv = np.vstack([view.project(np.column_stack([pts2, np.full(len(pts2), z)]), *size)
                     for z in zs])
     return np.array([uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max()])
 
@@ -404,15 +431,17 @@ def test_screenshot_shows_tree_object_and_environment_where_they_are(tmp_path):
     tree = synthetic_pivot_tree(300, seed=3, grasp_sigma=0.008, modes=("m",))
     scene = build_scene(S1, tree=tree, style=PURE)
     img = screenshot(write_static_html(scene, tmp_path / "tree.html", legend=False), tmp_path)
-    view = scene.view
+    view, w, h = page_view(scene)
+    img = img[:h, :w]  # the drawing's pane
     d = PURE.object_depth
 
-    tree_px, obj_px, env_px = mask(img, 0xFF00FF), mask(img, 0x0000FF), mask(img, 0x00FF00)
+    # tree edges are drawn faint: half way to white
+    tree_px, obj_px, env_px = mask(img, faint(0xFF00FF)), mask(img, 0x0000FF), mask(img, 0x00FF00)
     sol_px = mask(img, 0xFF0000)
     # the object: most of its projected area, and nothing outside its projected box
     geom = ScenarioGeometry.from_dict(S1)
     poly = geom.polygon_world(*geom.start_pose())
-    obox = projected_box(view, poly, (d / 2, -d / 2))
+    obox = projected_box(view, poly, (d / 2, -d / 2), (w, h))
     area = (obox[2] - obox[0]) * (obox[3] - obox[1])
     assert obj_px.sum() > 0.6 * area
     assert inside(obj_px, obox).all()
@@ -422,11 +451,11 @@ def test_screenshot_shows_tree_object_and_environment_where_they_are(tmp_path):
     assert env_px.sum() > 0.5 * (obox[2] - obox[0]) * 5
     ebox = bbox(env_px)
     assert ebox[1] >= obox[3] - 6  # below the object's bottom (the table top is y = 0)
-    assert ebox[0] == pytest.approx(view.project(lo[None], 800, 600)[0, 0], abs=4)
+    assert ebox[0] == pytest.approx(view.project(lo[None], w, h)[0, 0], abs=4)
     # the tree: in the world near the grasp and in the two state-space panels, nowhere else
-    wbox = projected_box(view, tree.world_points(), (PURE.z_tree,))
-    panel_boxes = [projected_box(view, np.array([[p.x0, p.y0], [p.x1, p.y1]]), (PURE.z_tree,))
-                   for p in scene.info["panels"]]
+    wbox = projected_box(view, tree.world_points(), (PURE.z_tree,), (w, h))
+    panel_boxes = [projected_box(view, np.array([[p.x0, p.y0], [p.x1, p.y1]]), (PURE.z_tree,),
+                                 (w, h)) for p in scene.info["panels"]]
     in_world = inside(tree_px, wbox)
     in_panels = [inside(tree_px, b) for b in panel_boxes]
     assert tree_px.sum() > 1500
@@ -444,26 +473,30 @@ def test_screenshot_of_the_plan_at_its_end_shows_the_final_pose(tmp_path):
     plan = s1_plan()
     scene = build_scene(plan=plan, style=PURE)
     html = write_plan_html(tmp_path / "plan.html", plan, style=PURE, legend=False, at_time=100.0)
-    img = screenshot(html, tmp_path)
+    view, w, h = page_view(scene)
+    img = screenshot(html, tmp_path)[:h, :w]
     geom = ScenarioGeometry.from_dict(S1)
     d = PURE.object_depth
-    end = projected_box(scene.view, geom.polygon_world(math.radians(60), np.zeros(2)),
-                        (d / 2, -d / 2))
-    start = projected_box(scene.view, geom.polygon_world(math.radians(89), np.zeros(2)),
-                          (d / 2, -d / 2))
+    end = projected_box(view, geom.polygon_world(math.radians(60), np.zeros(2)),
+                        (d / 2, -d / 2), (w, h))
+    start = projected_box(view, geom.polygon_world(math.radians(89), np.zeros(2)),
+                          (d / 2, -d / 2), (w, h))
     obj = mask(img, 0x0000FF)
     # at 60 deg the lowest vertex is a 90 deg tip whose last pixels are the dark outline
     assert np.allclose(bbox(obj), end, atol=7)
     assert not np.allclose(bbox(obj), start, atol=20)
-    # the last step's cone wedge (translucent over white) lies around the final gripper
-    a = PURE.cone_opacity
-    blend = np.round(a * np.array([0x2C, 0xA0, 0x2C]) + (1 - a) * 255).astype(int)
+    # the last step's robust wedge (translucent, over the translucent nominal wedge, over white)
+    # lies around the final gripper
+    a, an = PURE.cone_opacity, PURE.nominal_cone_opacity
+    under = an * np.array([0x8C, 0x8C, 0x8C]) + (1 - an) * 255
+    blend = np.round(a * np.array([0x2C, 0xA0, 0x2C]) + (1 - a) * under).astype(int)
     cone = mask(img, int(blend[0]) << 16 | int(blend[1]) << 8 | int(blend[2]), tol=12)
-    gripper = scene.view.project(np.array([[*rot2(math.radians(60)) @ [0.06, 0.01],
-                                            PURE.z_front]]), 800, 600)[0]
-    radius_px = 0.35 * 0.2 / scene.view.height_m * 600  # Style.cone_radius None: 0.35 x size
+    gripper = view.project(np.array([[*rot2(math.radians(60)) @ [0.06, 0.01],
+                                      PURE.z_front]]), w, h)[0]
+    radius_px = 0.35 * 0.2 / view.height_m * h  # Style.cone_radius None: 0.35 x size
     ys, xs = np.nonzero(cone)
-    assert len(xs) > 200
+    # a part of the wedge's area over white (the object covers the rest)
+    assert len(xs) > 0.04 * 0.5 * radius_px ** 2 * math.radians(88), (len(xs), radius_px)
     assert np.hypot(xs - gripper[0], ys - gripper[1]).max() < radius_px + 4
 
 

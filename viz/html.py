@@ -172,7 +172,7 @@ def static_html(scene: Scene, *, legend: bool = True, at_time: float | None = No
         if not at_time >= 0:
             raise ValueError(f"at_time: got {at_time!r}, expected a time >= 0 in s")
         seek = (f"  anim.play(); anim.pause(); anim.seek({float(at_time)!r}); "
-                f"anim.display_progress({float(at_time)!r});\n")
+                f"anim.display_progress(Math.min({float(at_time)!r}, T));\n")
     blobs = ",\n".join(f'"{base64.b64encode(data).decode("ascii")}"'
                        for _, _, data in scene.commands)
     times = scene.info.get("times")

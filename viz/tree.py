@@ -156,8 +156,8 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
     edge's mode colour (:func:`faint`), at ``style.z_tree``; the solution path as a ribbon
     ``style.solution_width * view_height`` wide in ``style.solution_color``. Panels: each edge
     as a straight faint segment between its end states, the vertices as dots, and the solution
-    (``solution_states`` when given, e.g. the plan's, else the tree's) as a ribbon; the faint
-    edges lie over the ribbon so that edges along the solution stay visible.
+    (``solution_states`` when given, e.g. the plan's, else the tree's) as a ribbon over the
+    edges; the vertex dots lie over the ribbon, so a tree along the solution stays visible.
     """
     colors = mode_colors(tree.edge_modes, style.mode_palette)
     rgb = {m: hex_to_rgb(faint(c)) for m, c in colors.items()}
@@ -179,7 +179,7 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
         parts = [tree.edge_paths[i] if fwd else tree.edge_paths[i][::-1] for i, fwd in sol]
         parts = [p for p in parts if len(p)]
         if parts:
-            pts, faces = ribbon_mesh(np.concatenate(parts), width, z)
+            pts, faces = ribbon_mesh(np.concatenate(parts), width, z + 6e-4)
             if len(faces):
                 node["world"]["solution"].set_object(
                     mg.TriangularMeshGeometry(pts, faces),
@@ -194,14 +194,14 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
             pb = panel.map(tree.vertices[tree.edges[:, 1]])
             pn["edges"].set_object(segments_object(pa, pb, edge_rgb, z + 3e-4))
             dots = np.column_stack([panel.map(tree.vertices), np.full(len(tree.vertices),
-                                                                      z + 4e-4)])
+                                                                      z + 9e-4)])
             vcol = np.tile(hex_to_rgb(faint(style.panel_color, 0.3)), (len(dots), 1))
             pn["vertices"].set_object(mg.Points(
                 mg.PointsGeometry(dots.T.astype(np.float32), vcol.T.astype(np.float32)),
-                mg.PointsMaterial(size=width / math.tan(math.radians(0.5 * style.fov_deg)),
+                mg.PointsMaterial(size=0.6 * width / math.tan(math.radians(0.5 * style.fov_deg)),
                                   color=0xFFFFFF)))
         if solution_states is not None and len(solution_states) > 1:
-            pts, faces = ribbon_mesh(panel.map(solution_states), 0.6 * width, z)
+            pts, faces = ribbon_mesh(panel.map(solution_states), 0.7 * width, z + 6e-4)
             if len(faces):
                 pn["solution"].set_object(mg.TriangularMeshGeometry(pts, faces),
                                           mg.MeshBasicMaterial(color=style.solution_color))
