@@ -242,16 +242,32 @@ def test_plan_animation_tracks_object_gripper_cones_and_contacts():
     grip = {t["name"]: t for t in clips["/meshcat/rrt_inhand/gripper"]["tracks"]}
     g_end = rot2(math.radians(60)) @ np.array([0.06, 0.01])
     assert grip[".position"]["keys"][-1]["value"][:2] == pytest.approx(g_end)
-    # one pair of wedges per step, each visible only during its step
-    cones = sorted(p for p in clips if "/gripper/cone/" in p)
-    assert len(cones) == 29
-    vis = clips[cones[5]]["tracks"][0]["keys"]
-    assert [(k["time"], k["value"]) for k in vis] == [
-        (0.0, False), (pytest.approx(times[5]), True), (pytest.approx(times[6]), False),
-        (pytest.approx(times[-1]), False)]
+    # the two cones: CONE_PARTS triangles each, rotated and scaled per step on the same clock;
+    # at step 5's key the robust triangles cover exactly the step's stored cone
+    from viz.plan import CONE_PARTS
+
     objs = {c["path"] for c in cmds if c["type"] == "set_object"}
-    step5 = "/meshcat/rrt_inhand/gripper/cone/step00005"
-    assert {f"{step5}/nominal", f"{step5}/robust", f"{step5}/direction"} <= objs
+    base = "/meshcat/rrt_inhand/gripper/cone"
+    parts = [clips[f"{base}/robust/part{j}"] for j in range(CONE_PARTS)]
+    assert {f"{base}/nominal/part0", f"{base}/direction"} <= objs
+
+    def key(clip, name, i):
+        return next(t for t in clip["tracks"] if t["name"] == name)["keys"][i]
+
+    assert [k["time"] for k in next(t for t in parts[0]["tracks"]
+                                    if t["name"] == ".scale")["keys"]] == pytest.approx(
+        list(times), abs=1e-12)
+    edges = []
+    for j in (0, CONE_PARTS - 1):
+        q = key(parts[j], ".quaternion", 5)["value"]
+        sx, sy, _ = key(parts[j], ".scale", 5)["value"]
+        mid, half = 2 * math.atan2(q[2], q[3]), math.atan2(sy, sx)
+        edges.append(mid - half if j == 0 else mid + half)
+        assert math.hypot(sx, sy) == pytest.approx(0.35 * 0.2)  # radius: 0.35 x object size
+    assert edges == pytest.approx(plan["segments"][0]["steps"][5]["cone"], abs=1e-12)
+    q = key(clips[f"{base}/direction"], ".quaternion", 5)["value"]
+    d = plan["segments"][0]["steps"][5]["gripper_delta"]
+    assert 2 * math.atan2(q[2], q[3]) == pytest.approx(math.atan2(d[1], d[0]), abs=1e-12)
     # the sticking vertex 0 is marked, always active (a static property, no track)
     assert "/meshcat/rrt_inhand/object/contacts/v0-table" in objs
 

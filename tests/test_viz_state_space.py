@@ -37,6 +37,10 @@ def s2_scene(s2_plan):
     return build_scene(plan=s2_plan)
 
 
+def _cross(a, b) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def _objects(scene) -> dict[str, dict]:
     out = {}
     for t, p, data in scene.commands:
@@ -98,13 +102,12 @@ def test_scene_tree_holds_axes_markers_cones_and_arrows(s2_plan, s2_scene):
         for part in ("start", "goal/line", "marker", "solution", "frame"):
             assert f"{ROOT}/tree/state_space/{comp}/{part}" in objs, (comp, part)
     assert {f"{ROOT}/markers/start", f"{ROOT}/markers/goal"} <= set(objs)
-    # at every step: two wedges, the direction, the contact forces and gravity
+    # the cones, the direction, the contact forces (two sliding contacts) and gravity
+    for part in ("gripper/cone/nominal/part0", "gripper/cone/robust/part5",
+                 "gripper/cone/direction", "loads/force0/shaft", "loads/force0/head",
+                 "loads/force1/shaft", "loads/gravity"):
+        assert f"{ROOT}/{part}" in objs, part
     n = len(s2_plan.steps)
-    for k in (0, n // 2, n - 1):
-        for part in ("gripper/cone/step{:05d}/nominal", "gripper/cone/step{:05d}/robust",
-                     "gripper/cone/step{:05d}/direction", "loads/step{:05d}/forces",
-                     "loads/step{:05d}/gravity"):
-            assert f"{ROOT}/{part.format(k)}" in objs
     # the robust wedge is the plan's cone; the nominal one contains it (paper Sec. IV)
     ld = s2_scene.info["loads"][n // 2]
     lo, hi = s2_plan.steps[n // 2].cone
@@ -143,9 +146,9 @@ def test_predicted_loads_balance_and_give_the_step_direction(s2_plan, s2_scene):
         c, s = math.cos(st.angle), math.sin(st.angle)
         g_world = np.array(st.gripper_world)
         total = ld.contact_forces.sum(axis=0) + ld.gravity
-        moment = sum(float(np.cross(p - g_world, f))
+        moment = sum(_cross(p - g_world, f)
                      for p, f in zip(ld.contact_points, ld.contact_forces, strict=True))
-        moment += float(np.cross(ld.com - g_world, ld.gravity))
+        moment += _cross(ld.com - g_world, ld.gravity)
         assert np.allclose(total, ld.W[:2], atol=1e-9) and moment == pytest.approx(ld.W[2])
         assert float(np.sum(ld.W ** 2 / tau)) == pytest.approx(1.0, abs=1e-9)
         assert ld.gravity == pytest.approx([0.0, -scn.object.mass * 9.81])

@@ -13,11 +13,16 @@ import base64
 import functools
 import html
 import os
+import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 from typing import Any
 
 import meshcat
 import numpy as np
+
+from rrt_inhand.errors import RrtInhandError
 
 from .build import build_scene
 from .scene import Scene
@@ -209,3 +214,49 @@ def write_plan_html(path: str | os.PathLike[str], plan: Any, tree: Any = None, *
     """
     scene = build_scene(plan=plan, tree=tree, **build_kwargs)
     return write_static_html(scene, path, legend=legend, at_time=at_time)
+
+
+class RenderError(RrtInhandError):
+    """Headless Chromium is missing or did not write the picture."""
+
+
+def chromium_path() -> str | None:
+    """The headless browser used for pictures: ``chromium`` on the PATH or /usr/bin/chromium."""
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found:
+        return found
+    return "/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None
+
+
+def render_png(page: str | os.PathLike[str], png: str | os.PathLike[str], *,
+               size: tuple[int, int] = (1200, 700), budget_ms: int = 5000,
+               timeout: float = 120.0) -> Path:
+    """Screenshot a static page (file) with headless Chromium into ``png`` (``size`` px).
+
+    The browser runs with a private profile in a temporary directory, no network services and
+    SwiftShader WebGL (ARCHITECTURE.md); ``budget_ms`` is its virtual-time budget. Raises
+    :class:`RenderError` when Chromium is missing, fails or times out (``timeout`` s).
+    """
+    exe = chromium_path()
+    if exe is None:
+        raise RenderError("headless Chromium not found (install the Debian package 'chromium')")
+    out = Path(png).resolve()
+    with tempfile.TemporaryDirectory(prefix="rrt-inhand-chromium-") as profile:
+        tmp_png = Path(profile) / "shot.png"
+        cmd = [exe, "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
+               "--no-first-run", "--disable-background-networking", "--disable-component-update",
+               "--disable-sync", f"--user-data-dir={profile}/p",
+               f"--window-size={int(size[0])},{int(size[1])}", "--hide-scrollbars",
+               f"--virtual-time-budget={int(budget_ms)}", f"--screenshot={tmp_png}",
+               Path(page).resolve().as_uri()]
+        try:
+            res = subprocess.run(cmd, capture_output=True, timeout=timeout, check=False)
+        except subprocess.TimeoutExpired:
+            raise RenderError(f"headless Chromium did not finish within {timeout:g} s") from None
+        if not tmp_png.exists():
+            tail = res.stderr.decode(errors="replace").strip().splitlines()[-1:] or [""]
+            raise RenderError(f"headless Chromium wrote no picture (exit {res.returncode}): "
+                              f"{tail[0][:200]}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(tmp_png, out)
+    return out

@@ -31,10 +31,8 @@ from .scene import (
     contact_key,
     disc_mesh,
     draw_contact_marker,
-    merge_meshes,
     pose_matrix,
     rot2,
-    wedge_mesh,
 )
 from .tree import StatePanel
 
@@ -183,11 +181,11 @@ def _visibility_keys(active: np.ndarray, times: np.ndarray) -> list[tuple[float,
     ``active[i]`` covers ``[times[i], times[i+1])``; the node stays visible at the end if the
     last interval is active.
     """
-    keys = [(float(times[0]), bool(active[0]))]
-    for i in range(1, len(active)):
-        if active[i] != active[i - 1]:
-            keys.append((float(times[i]), bool(active[i])))
-    keys.append((float(times[-1]), bool(active[-1])))
+    act = np.asarray(active, dtype=bool)
+    change = np.flatnonzero(act[1:] != act[:-1]) + 1
+    keys = [(float(times[0]), bool(act[0]))]
+    keys += [(float(times[i]), bool(act[i])) for i in change]
+    keys.append((float(times[-1]), bool(act[-1])))
     return keys
 
 
@@ -203,31 +201,106 @@ def plan_times(frames: PlanFrames, trajectory: Trajectory | None = None) -> np.n
 
 
 def drawn_steps(n: int, max_drawn: int) -> np.ndarray:
-    """Steps that get their own cone wedges and arrows: all, or ``max_drawn`` spread evenly."""
+    """Steps at which the cones, the direction and the loads get animation keys: all of them,
+    or ``max_drawn`` spread evenly (the viewer interpolates between keys)."""
     return np.unique(np.linspace(0, n - 1, min(n, max_drawn)).round().astype(int))
 
 
-def _direction_line(d: np.ndarray, radius: float, z: float) -> np.ndarray | None:
-    nd = float(np.linalg.norm(d))
-    if nd <= 0:
-        return None
-    tip = d / nd * radius
-    return np.array([[0.0, 0.0, z], [tip[0], tip[1], z]], dtype=np.float32)
+CONE_PARTS = 6
+"""Each cone is drawn as this many triangles (apex at the gripper), one per equal sub-angle."""
+
+
+def _quat_z(angle: float) -> list[float]:
+    """meshcat's (x, y, z, w) quaternion of a rotation by ``angle`` (rad) about z."""
+    return [0.0, 0.0, math.sin(0.5 * angle), math.cos(0.5 * angle)]
+
+
+def _track(anim: ma.Animation, canvas: Canvas, path: str, prop: str, jstype: str,
+           times: np.ndarray, values: list) -> None:
+    for t, v in zip(times, values, strict=True):
+        with anim.at_frame(canvas.vis, float(t)) as f:
+            f[path].set_property(prop, jstype, v)
+
+
+def cone_part_keys(lo: float, hi: float, radius: float) -> list[tuple[float, list[float]]]:
+    """Rotation angle (rad) and scale ``[sx, sy, 1]`` of each of the :data:`CONE_PARTS` unit
+    triangles ``(0, 0), (1, 1), (1, -1)`` that together cover the cone ``[lo, hi]`` (rad) out
+    to ``radius`` (m): part ``j`` spans ``lo + [j, j + 1] w / CONE_PARTS`` (``w = hi - lo``),
+    so its half-angle is ``b = w / (2 CONE_PARTS)`` and its scale ``[r cos b, r sin b, 1]``."""
+    w = max(hi - lo, 0.0)
+    b = 0.5 * w / CONE_PARTS
+    scale = [radius * math.cos(b), max(radius * math.sin(b), 1e-9), 1.0]
+    return [(lo + (2 * j + 1) * b, scale) for j in range(CONE_PARTS)]
+
+
+def _draw_plan_nodes(canvas: Canvas, anim: ma.Animation, frames: PlanFrames, style: Style,
+                     radius: float, keys: np.ndarray, t_keys: np.ndarray,
+                     loads: dict[int, StepLoads]) -> None:
+    """The cones (``gripper/cone/{nominal, robust}/part<j>``) and the direction
+    (``gripper/cone/direction``), keyed at the steps ``keys`` (times ``t_keys``; the last key
+    repeats the last step at the plan's end)."""
+    z = style.z_front
+    unit = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, -1.0, 0.0]])
+    tri = np.array([[0, 2, 1]], dtype=np.uint32)
+    steps = np.append(keys, keys[-1])
+    robust, nominal = [], []
+    for i in steps:
+        ld = loads.get(int(i))
+        c = (ld.robust.lo, ld.robust.hi) if ld is not None and ld.robust is not None else (
+            float(frames.cones[i][0]), float(frames.cones[i][1]))
+        robust.append(c)
+        nominal.append((ld.nominal.lo, ld.nominal.hi) if ld is not None and ld.nominal
+                       is not None else None)
+    node = canvas.root["gripper"]["cone"]
+    for name, cones, r, color, opacity, dz in (
+            ("robust", robust, radius, style.cone_color, style.cone_opacity, 0.0),
+            ("nominal", nominal, 1.25 * radius, style.nominal_cone_color,
+             style.nominal_cone_opacity, -1e-3)):
+        if all(c is None for c in cones):
+            continue
+        mat = mg.MeshBasicMaterial(color=color, opacity=opacity, transparent=True,
+                                   depthWrite=False)
+        first = next(c for c in cones if c is not None)
+        parts = [cone_part_keys(*(c if c is not None else (first[0], first[0])), r)
+                 for c in cones]
+        for j in range(CONE_PARTS):
+            part = node[name][f"part{j}"]
+            # the depth offset sits in the node's position: the viewer sorts translucent
+            # objects by position, so the nominal cone (behind) is blended first
+            part.set_object(mg.TriangularMeshGeometry(unit + [0.0, 0.0, z], tri), mat)
+            ang, scale = parts[0][j]
+            m = mtf.rotation_matrix(ang, [0.0, 0.0, 1.0]) @ np.diag([*scale, 1.0])
+            m[2, 3] = dz
+            part.set_transform(m)
+            path = part.path.lower()
+            _track(anim, canvas, path, "quaternion", "quaternion", t_keys,
+                   [_quat_z(p[j][0]) for p in parts])
+            _track(anim, canvas, path, "scale", "vector3", t_keys, [p[j][1] for p in parts])
+    d = frames.deltas[steps]
+    theta = np.arctan2(d[:, 1], d[:, 0])
+    seg = np.array([[0.0, 0.0, z + 1e-4], [1.25 * radius, 0.0, z + 1e-4]], dtype=np.float32)
+    line = node["direction"]
+    line.set_object(mg.LineSegments(mg.PointsGeometry(seg.T),
+                                    mg.LineBasicMaterial(color=style.direction_color)))
+    line.set_transform(mtf.rotation_matrix(float(theta[0]), [0.0, 0.0, 1.0]))
+    _track(anim, canvas, line.path.lower(), "quaternion", "quaternion", t_keys,
+           [_quat_z(float(a)) for a in theta])
 
 
 def draw_plan(canvas: Canvas, geom: ScenarioGeometry, frames: PlanFrames, style: Style,
               view: SceneView, *, times: np.ndarray | None = None, max_drawn: int = 400,
               loads: dict[int, StepLoads] | None = None,
               panels: tuple[StatePanel, ...] = ()) -> ma.Animation:
-    """Contact markers, cone wedges, load arrows, state markers and the
+    """Contact markers, cones, load arrows, state markers and the
     :class:`meshcat.animation.Animation` of a plan.
 
     The object and gripper nodes must exist (``draw_object``, ``draw_gripper``); their static
     transforms should be the plan's first state. State ``i`` is shown at ``times[i]`` (s;
-    default :func:`plan_times`). At most ``max_drawn`` steps (:func:`drawn_steps`) get their
-    wedges (``gripper/cone/stepNNNNN/{nominal, robust, direction}``) and arrows
-    (``loads/stepNNNNN/{forces, gravity}``, from ``loads``: step -> :class:`StepLoads`); each
-    shows until the next drawn step. In every state-space panel a marker
+    default :func:`plan_times`). The cones (nominal and robust, from ``loads``: step ->
+    :class:`StepLoads`, else the plan's stored cone), the step direction and the arrows of the
+    contact forces and gravity are a few nodes whose rotations and scales are keyed at the steps
+    of :func:`drawn_steps` (``max_drawn``): at those steps they show that step exactly, between
+    them the viewer interpolates. In every state-space panel a marker
     (``tree/state_space/<gx|gy>/marker``) moves through the plan's states on the same clock.
     Returns the animation (not yet sent); its clips all span ``[0, times[-1]]``.
     """
@@ -242,11 +315,12 @@ def draw_plan(canvas: Canvas, geom: ScenarioGeometry, frames: PlanFrames, style:
             f[f"{root}/gripper"].set_transform(pose_matrix(0.0, frames.gripper_world[i]))
     _draw_pose_outlines(canvas, geom, frames, style)
     _draw_contacts(canvas, anim, geom, frames, style, view, t)
-    drawn = drawn_steps(n, max_drawn)
-    owner = np.searchsorted(drawn, np.arange(n), side="right") - 1
-    _draw_cones(canvas, anim, geom, frames, style, drawn, owner, t, loads or {})
+    keys = drawn_steps(n, max_drawn)
+    t_keys = np.append(t[keys], t[-1])
+    radius = style.cone_radius or 0.35 * float(np.max(np.ptp(geom.vertices_obj, axis=0)))
+    _draw_plan_nodes(canvas, anim, frames, style, radius, keys, t_keys, loads or {})
     if loads:
-        _draw_loads(canvas, anim, geom, style, view, drawn, owner, t, loads)
+        _draw_loads(canvas, anim, geom, style, view, keys, t_keys, loads)
     _draw_state_markers(canvas, anim, frames, style, panels, t)
     return anim
 
@@ -280,36 +354,6 @@ def _draw_contacts(canvas: Canvas, anim: ma.Animation, geom: ScenarioGeometry,
         _set_visibility(anim, node, in_segment[frames.segment], t, canvas)
 
 
-def _draw_cones(canvas: Canvas, anim: ma.Animation, geom: ScenarioGeometry, frames: PlanFrames,
-                style: Style, drawn: np.ndarray, owner: np.ndarray, t: np.ndarray,
-                loads: dict[int, StepLoads]) -> None:
-    """Per drawn step: the nominal cone (wide, grey), the robust cone (green) and the step's
-    direction (black line), in the gripper's world-aligned frame."""
-    radius = style.cone_radius or 0.35 * float(np.max(np.ptp(geom.vertices_obj, axis=0)))
-    z = style.z_front
-    robust_mat = mg.MeshBasicMaterial(color=style.cone_color, opacity=style.cone_opacity,
-                                      transparent=True, depthWrite=False)
-    nominal_mat = mg.MeshBasicMaterial(color=style.nominal_cone_color,
-                                       opacity=style.nominal_cone_opacity, transparent=True,
-                                       depthWrite=False)
-    line_mat = mg.LineBasicMaterial(color=style.direction_color)
-    for j, step in enumerate(drawn):
-        node = canvas.root["gripper"]["cone"][f"step{step:05d}"]
-        ld = loads.get(int(step))
-        robust = (float(frames.cones[step][0]), float(frames.cones[step][1]))
-        if ld is not None and ld.robust is not None:
-            robust = (ld.robust.lo, ld.robust.hi)
-        if ld is not None and ld.nominal is not None:
-            pts, faces = wedge_mesh(ld.nominal.lo, ld.nominal.hi, 1.25 * radius, z=z - 2e-4)
-            node["nominal"].set_object(mg.TriangularMeshGeometry(pts, faces), nominal_mat)
-        pts, faces = wedge_mesh(robust[0], robust[1], radius, z=z)
-        node["robust"].set_object(mg.TriangularMeshGeometry(pts, faces), robust_mat)
-        seg = _direction_line(frames.deltas[step], 1.25 * radius, z + 1e-4)
-        if seg is not None:
-            node["direction"].set_object(mg.LineSegments(mg.PointsGeometry(seg.T), line_mat))
-        _set_visibility(anim, node, owner == j, t, canvas)
-
-
 def force_scale(loads: dict[int, StepLoads], geom: ScenarioGeometry) -> float:
     """Arrow length per newton (m/N): the largest drawn force is 40 % of the object's size."""
     fmax = max([float(np.max(np.linalg.norm(ld.contact_forces, axis=1), initial=0.0))
@@ -318,30 +362,72 @@ def force_scale(loads: dict[int, StepLoads], geom: ScenarioGeometry) -> float:
     return 0.4 * float(np.max(np.ptp(geom.vertices_obj, axis=0))) / fmax
 
 
+def _arrow_parts(width: float, z: float) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """Unit shaft (x in [0, 1], ``width`` wide) and a head (``4 width`` long, ``3 width``
+    wide, base at x = 0) along +x, for arrows scaled at run time."""
+    shaft = np.array([[0.0, -0.5 * width, z], [1.0, -0.5 * width, z], [1.0, 0.5 * width, z],
+                      [0.0, 0.5 * width, z]])
+    head = np.array([[0.0, -1.5 * width, z], [4.0 * width, 0.0, z], [0.0, 1.5 * width, z]])
+    return ((shaft, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)),
+            (head, np.array([[0, 1, 2]], dtype=np.uint32)))
+
+
 def _draw_loads(canvas: Canvas, anim: ma.Animation, geom: ScenarioGeometry, style: Style,
-                view: SceneView, drawn: np.ndarray, owner: np.ndarray, t: np.ndarray,
+                view: SceneView, keys: np.ndarray, t_keys: np.ndarray,
                 loads: dict[int, StepLoads]) -> None:
-    """Per drawn step: the environment's contact forces (arrows at the contacts, pointing the way
-    they push the object) and gravity (at the CoM), ``force_scale`` m per N."""
-    k = force_scale(loads, geom)
+    """Arrows of the environment's contact forces (``loads/force<k>``, at the contacts,
+    pointing the way they push the object) and of gravity (``loads/gravity``, at the CoM),
+    :func:`force_scale` m per N; keyed like the cones."""
+    k_scale = force_scale(loads, geom)
     width = 0.006 * view.height_m
+    head_len = 4.0 * width
     z = style.z_front + 2e-4
+    steps = np.append(keys, keys[-1])
+    lds = [loads.get(int(i)) for i in steps]
+    n_slots = max((len(ld.contact_forces) for ld in lds if ld is not None), default=0)
+    (shaft, shaft_f), (head, head_f) = _arrow_parts(width, z)
     force_mat = mg.MeshBasicMaterial(color=style.force_color)
-    gravity_mat = mg.MeshBasicMaterial(color=style.gravity_color)
-    for j, step in enumerate(drawn):
-        ld = loads.get(int(step))
-        if ld is None:
-            continue
-        node = canvas.root["loads"][f"step{step:05d}"]
-        parts = [arrow_mesh(p, k * f, width, z)
-                 for p, f in zip(ld.contact_points, ld.contact_forces, strict=True)]
-        pts, faces = merge_meshes([m for m in parts if len(m[1])])
-        if len(faces):
-            node["forces"].set_object(mg.TriangularMeshGeometry(pts, faces), force_mat)
-        pts, faces = arrow_mesh(ld.com, k * ld.gravity, width, z)
-        if len(faces):
-            node["gravity"].set_object(mg.TriangularMeshGeometry(pts, faces), gravity_mat)
-        _set_visibility(anim, node, owner == j, t, canvas)
+    for slot in range(n_slots):
+        node = canvas.root["loads"][f"force{slot}"]
+        node["shaft"].set_object(mg.TriangularMeshGeometry(shaft, shaft_f), force_mat)
+        node["head"].set_object(mg.TriangularMeshGeometry(head, head_f), force_mat)
+        have = np.array([ld is not None and slot < len(ld.contact_forces) for ld in lds])
+        pos, quat, sh_scale, hd_pos, hd_scale = [], [], [], [], []
+        last = next(i for i, h in enumerate(have) if h)
+        for i in range(len(lds)):
+            j = i if have[i] else last
+            last = j
+            p, f = lds[j].contact_points[slot], lds[j].contact_forces[slot]
+            length = k_scale * float(np.linalg.norm(f))
+            h = min(head_len, 0.5 * length)
+            pos.append([float(p[0]), float(p[1]), 0.0])
+            quat.append(_quat_z(math.atan2(float(f[1]), float(f[0]))))
+            sh_scale.append([max(length - h, 1e-9), 1.0, 1.0])
+            hd_pos.append([length - h, 0.0, 0.0])
+            hd_scale.append([max(h / head_len, 1e-9)] * 2 + [1.0])
+        path = node.path.lower()
+        node.set_transform(mtf.translation_matrix(pos[0]) @ mtf.quaternion_matrix(
+            [quat[0][3], *quat[0][:3]]))
+        _track(anim, canvas, path, "position", "vector3", t_keys, pos)
+        _track(anim, canvas, path, "quaternion", "quaternion", t_keys, quat)
+        _track(anim, canvas, f"{path}/shaft", "scale", "vector3", t_keys, sh_scale)
+        _track(anim, canvas, f"{path}/head", "position", "vector3", t_keys, hd_pos)
+        _track(anim, canvas, f"{path}/head", "scale", "vector3", t_keys, hd_scale)
+        node["shaft"].set_transform(np.diag([*sh_scale[0], 1.0]))
+        hm = np.diag([*hd_scale[0], 1.0])
+        hm[:3, 3] = hd_pos[0]
+        node["head"].set_transform(hm)
+        _set_visibility(anim, node, have[:-1], t_keys, canvas)
+    with_g = [ld for ld in lds if ld is not None]
+    if with_g:
+        node = canvas.root["loads"]["gravity"]
+        pts, faces = arrow_mesh(np.zeros(2), k_scale * with_g[0].gravity, width, z)
+        node.set_object(mg.TriangularMeshGeometry(pts, faces),
+                        mg.MeshBasicMaterial(color=style.gravity_color))
+        com = [ld.com if ld is not None else with_g[0].com for ld in lds]
+        node.set_transform(mtf.translation_matrix([float(com[0][0]), float(com[0][1]), 0.0]))
+        _track(anim, canvas, node.path.lower(), "position", "vector3", t_keys,
+               [[float(c[0]), float(c[1]), 0.0] for c in com])
 
 
 def _draw_state_markers(canvas: Canvas, anim: ma.Animation, frames: PlanFrames, style: Style,

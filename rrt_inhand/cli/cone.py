@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 
+from rrt_inhand.cli._angles import cone_deg
 from rrt_inhand.cli._args import DEFAULT_ROBUST, EXIT_OK, add_robust_method, add_state_options
 
 
@@ -25,8 +26,8 @@ def _cone_entry(res) -> dict:
         if hasattr(res, "reason"):
             out["reason"] = res.reason
         return out
-    lo, hi = c.degrees()
-    return {"feasible": True, "cone_deg": [round(lo, 6), round(hi, 6)]}
+    lo, hi = cone_deg(c.lo, c.hi)
+    return {"feasible": True, "cone_deg": [lo, hi]}
 
 
 def cone_query(scn, angle_deg: float | None = None, grasp=None,

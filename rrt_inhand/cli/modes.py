@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 
+from rrt_inhand.cli._angles import cone_deg
 from rrt_inhand.cli._args import add_state_options, bounded, length_m
 
 
@@ -19,8 +20,8 @@ def _entry(cone, reason: str | None = None) -> dict:
         if reason is not None:
             out["reason"] = reason
         return out
-    lo, hi = cone.degrees()
-    return {"feasible": True, "cone_deg": [round(lo, 6), round(hi, 6)]}
+    lo, hi = cone_deg(cone.lo, cone.hi)
+    return {"feasible": True, "cone_deg": [lo, hi]}
 
 
 def modes_query(scn, angle_deg: float | None = None, grasp=None, origin=None, tol: float = 1e-6,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from rrt_inhand.cli._angles import cone_deg, direction_deg
 from rrt_inhand.cli._args import EXIT_OK
 
 
@@ -24,8 +25,8 @@ def run(args) -> int:
         print(f"{'#':>4} {'angle deg':>10} {'grasp x mm':>11} {'grasp y mm':>11} "
               f"{'dir deg':>9} {'cone lo':>9} {'cone hi':>9} {'margin':>8}")
         for i, st in enumerate(plan.steps):
-            lo, hi = (math.degrees(x) for x in st.cone)
+            lo, hi = cone_deg(*st.cone)
             print(f"{i:>4} {math.degrees(st.angle):>10.3f} {st.grasp[0] * 1e3:>11.3f} "
-                  f"{st.grasp[1] * 1e3:>11.3f} {math.degrees(st.theta):>9.3f} {lo:>9.3f} "
+                  f"{st.grasp[1] * 1e3:>11.3f} {direction_deg(st.theta, lo):>9.3f} {lo:>9.3f} "
                   f"{hi:>9.3f} {math.degrees(st.margin):>8.4f}")
     return EXIT_OK

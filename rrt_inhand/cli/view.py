@@ -1,4 +1,5 @@
-"""``rrt-inhand view PLAN [--tree T.json] [--html H.html]``: a local meshcat viewer or a page.
+"""``rrt-inhand view PLAN [--tree T.json] [--html H.html] [--png P.png]``: a meshcat viewer,
+a static page, or a picture of the page (headless Chromium).
 
 :mod:`viz` (meshcat) is imported only when the command runs.
 """
@@ -9,8 +10,9 @@ import contextlib
 import signal
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 
-from rrt_inhand.cli._args import check_distinct, output_path
+from rrt_inhand.cli._args import bounded, check_distinct, integer, output_path
 
 
 def register(sub) -> None:
@@ -23,6 +25,12 @@ def register(sub) -> None:
     s.add_argument("--tree", help="search tree JSON file (rrt-inhand plan --tree)")
     s.add_argument("--html", type=output_path(".html"),
                    help="write this self-contained HTML page instead of serving")
+    s.add_argument("--png", type=output_path(".png"),
+                   help="also render the page to this picture with headless Chromium")
+    s.add_argument("--at-time", type=bounded(0.0, 1e6, what=" s"), default=None, metavar="S",
+                   help="open the page (and take the picture) paused at this time (s) of the plan")
+    s.add_argument("--size", type=integer(200, 4000), nargs=2, default=(1200, 700),
+                   metavar=("W", "H"), help="picture size in px for --png (default 1200 700)")
     s.add_argument("--play", action="store_true", help="start the animation when the page opens")
     s.add_argument("--open", action="store_true", help="also open the viewer in a web browser")
     s.set_defaults(func=run)
@@ -61,14 +69,22 @@ def run(args) -> int:
     from rrt_inhand.formats.plan import load_plan
     from rrt_inhand.formats.tree import load_tree_json
 
-    check_distinct([args.html], [args.plan, args.tree])
+    check_distinct([args.html, args.png], [args.plan, args.tree])
     plan = load_plan(args.plan)
     tree = load_tree_json(args.tree) if args.tree else None
-    if args.html:
-        from viz.html import write_plan_html
+    if args.html or args.png:
+        import tempfile
 
-        write_plan_html(args.html, plan, tree, play=args.play)
-        print(f"wrote {args.html}", file=sys.stderr)
+        from viz.html import render_png, write_plan_html
+
+        with tempfile.TemporaryDirectory(prefix="rrt-inhand-view-") as tmp:
+            page = args.html or Path(tmp) / "page.html"
+            write_plan_html(page, plan, tree, play=args.play, at_time=args.at_time)
+            written = [str(args.html)] if args.html else []
+            if args.png:
+                render_png(page, args.png, size=tuple(args.size))
+                written.append(str(args.png))
+        print(f"wrote {', '.join(written)}", file=sys.stderr)
         return 0
     from viz.build import build_scene
     from viz.viewer import serve
