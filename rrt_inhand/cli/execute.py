@@ -17,7 +17,7 @@ from rrt_inhand.cli._args import (
     length_m,
     output_path,
 )
-from rrt_inhand.formats.trajectory import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
+from rrt_inhand.formats.limits import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
 
 
 def register(sub) -> None:

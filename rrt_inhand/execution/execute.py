@@ -38,7 +38,7 @@ from rrt_inhand.errors import PlanFormatError, RobotError
 from rrt_inhand.execution.driver import Driver, RobotState, Setpoint, StartPose
 from rrt_inhand.execution.inputs import ContactSpec, PlanSpec, as_scenario, rot
 from rrt_inhand.execution.trajectory import Trajectory, time_parameterise
-from rrt_inhand.formats.trajectory import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
+from rrt_inhand.formats.limits import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
 
 __all__ = [
     "ContactReport",

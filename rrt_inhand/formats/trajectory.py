@@ -3,7 +3,7 @@
 This is the one time base of the project: the executor streams this trajectory, the CSV
 waypoint table (:meth:`rrt_inhand.formats.plan.Plan.save_csv`) gives its waypoint times and the
 animation of a plan page (:mod:`viz.plan`) plays on them. The default limits are the
-executor's (:data:`DEFAULT_RATE_HZ`, :data:`DEFAULT_MAX_SPEED`, :data:`DEFAULT_MAX_ACCEL`).
+executor's (:mod:`rrt_inhand.formats.limits`, re-exported here).
 
 The path is the polyline through the waypoints (the ``gripper_world`` of every plan step, then
 the final one; world frame, m). Along it the speed follows a segment-wise trapezoidal profile
@@ -29,6 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rrt_inhand.formats.limits import (
+    DEFAULT_CORNER_SHARE,
+    DEFAULT_MAX_ACCEL,
+    DEFAULT_MAX_SPEED,
+    DEFAULT_RATE_HZ,
+)
+
 __all__ = [
     "DEFAULT_CORNER_SHARE",
     "DEFAULT_MAX_ACCEL",
@@ -37,15 +44,6 @@ __all__ = [
     "Trajectory",
     "time_parameterise",
 ]
-
-DEFAULT_RATE_HZ = 250.0
-"""Setpoint rate of the executor (Hz)."""
-DEFAULT_MAX_SPEED = 0.01
-"""Gripper speed limit of the executor (m/s): 10 mm/s."""
-DEFAULT_MAX_ACCEL = 0.1
-"""Gripper acceleration limit of the executor (m/s^2)."""
-DEFAULT_CORNER_SHARE = 0.25
-"""Share of the per-sample velocity change reserved for the turns at waypoints."""
 
 _ZERO_LENGTH = 1e-12  # m; shorter segments are merged (repeated waypoints)
 
