@@ -50,6 +50,7 @@ from contact_modes import _kernel as K
 from contact_modes.cones import STATUS_TEXT, Cone, ConeResult, wrap_angle
 from contact_modes.kinematics import ArcSolver
 from rrt_inhand.errors import ScenarioError
+from rrt_inhand.formats.angles import cone_deg
 
 GIDS = {
     "wrench": ("limit-surface", "gravity", "ray-w1", "ray-w2", "ws-patch", "ws-ls-arc",
@@ -140,7 +141,7 @@ def _angle_title(scn: Scenario, angle: float, grasp) -> str:
 def _cone_text(c: Cone | None) -> str:
     if c is None:
         return "∅"
-    lo, hi = c.degrees()
+    lo, hi = cone_deg(c.lo, c.hi, 2)
     return f"[{lo:.2f}°, {hi:.2f}°]"
 
 

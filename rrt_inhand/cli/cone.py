@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 import math
 
-from rrt_inhand.cli._angles import cone_deg
 from rrt_inhand.cli._args import DEFAULT_ROBUST, EXIT_OK, add_robust_method, add_state_options
+from rrt_inhand.formats.angles import cone_deg
 
 
 def register(sub) -> None:

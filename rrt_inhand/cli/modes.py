@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import math
 
-from rrt_inhand.cli._angles import cone_deg
 from rrt_inhand.cli._args import add_state_options, bounded, length_m
+from rrt_inhand.formats.angles import cone_deg
 
 
 def _entry(cone, reason: str | None = None) -> dict:

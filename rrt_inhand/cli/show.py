@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from rrt_inhand.cli._angles import cone_deg, direction_deg
 from rrt_inhand.cli._args import EXIT_OK
+from rrt_inhand.formats.angles import cone_deg, direction_deg
 
 
 def register(sub) -> None:
@@ -27,6 +27,6 @@ def run(args) -> int:
         for i, st in enumerate(plan.steps):
             lo, hi = cone_deg(*st.cone)
             print(f"{i:>4} {math.degrees(st.angle):>10.3f} {st.grasp[0] * 1e3:>11.3f} "
-                  f"{st.grasp[1] * 1e3:>11.3f} {direction_deg(st.theta, lo):>9.3f} {lo:>9.3f} "
+                  f"{st.grasp[1] * 1e3:>11.3f} {direction_deg(st.theta, lo, hi):>9.3f} {lo:>9.3f} "
                   f"{hi:>9.3f} {math.degrees(st.margin):>8.4f}")
     return EXIT_OK
