@@ -1,107 +1,107 @@
-"""Benchmark: static HTML export of synthetic search trees (with an S1 plan) and their render
-in headless Chromium.
+"""Benchmark: static plan pages (viz.html) -- size, export time and how fast they open in
+headless Chromium.
 
-Run: ``python bench/bench_viz.py [--edges 1000 3000 10000] [--repeat N] [--no-render]``.
-Prints a table; no assertions. Target (issue 5): export of a 10,000-edge tree < 1 s.
-Export = drawing (``viz.build.build_scene``) plus page text (``viz.html.static_html``) plus
-writing the file. Render = one headless Chromium screenshot of the page (process start
-included), skipped when ``/usr/bin/chromium`` is absent.
+Run: ``python bench/bench_viz.py [--edges 1000 3000 10000] [--steps 45 500 2000] [--repeat N]
+[--no-render]``. Prints two tables; no assertions.
+
+1. Trees: synthetic RRT-like trees (``viz.tree.synthetic_pivot_tree``) of ``--edges`` edges
+   with the 45-step S2 plan (``s2-two-point``, robust greedy). Target (issue 15): a 10k-edge
+   tree with a 45-step animation under 10 MB; export (issue 5) under 1 s.
+2. Long plans: robust greedy plans of S1 (89 -> 60 deg) with ``--steps`` steps (29 deg / steps
+   per step). Target (issue 15): a 2k-step plan page opens in under 5 s.
+
+Export = drawing (``viz.build.build_scene``, with the cones and loads of at most 400 keyed
+steps) plus page text (``viz.html.static_html``) plus writing the file. Open: headless
+Chromium (``/usr/bin/chromium``) loads the page from disk; ``ready`` is the page's own
+``performance.now()`` (ms since navigation) when all commands are applied and the first frame
+is drawn (read back with ``--dump-dom``), ``wall`` the whole browser run including its start,
+``empty`` the wall time of an empty page (the browser's own start-up) for comparison.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
+from rrt_inhand import GreedyPlanner, PlanningProblem, load_scenario
 from viz.build import build_scene
-from viz.html import static_html
-from viz.scene import rot2
+from viz.html import chromium_path, static_html
 from viz.tree import synthetic_pivot_tree
 
-CHROMIUM = Path("/usr/bin/chromium")
 
-S1 = {
-    "name": "bench-s1",
-    "object": {"vertices": [[0.0, 0.0], [0.2, 0.0], [0.2, 0.082], [0.0, 0.082]],
-               "mass": 0.085, "com": [0.1, 0.041]},
-    "grasp": {"position": [0.06, 0.01], "patch_radius": 0.01},
-    "surfaces": [{"name": "table", "point": [0.0, 0.0], "normal": [0.0, 1.0], "friction": 0.25}],
-    "mode": {"rotation": "cw", "contacts": [{"vertex": 0, "surface": "table", "slide": 0}]},
-    "task": {"start_angle_deg": 89.0, "goal_angle_deg": 60.0},
-}
-
-
-def s1_plan() -> dict:
-    """S1 pivot 89 -> 60 deg about vertex 0 at the origin, grasp fixed at (0.06, 0.01)."""
-    g = np.array([0.06, 0.01])
-    a = np.radians(np.arange(89.0, 59.5, -1.0))
-    steps = [{"angle": float(a0), "grasp": g.tolist(),
-              "gripper_delta": (rot2(a1) @ g - rot2(a0) @ g).tolist(),
-              "cone": [math.radians(-100.0), math.radians(-12.0)],
-              "gripper_world": (rot2(a0) @ g).tolist()} for a0, a1 in zip(a[:-1], a[1:],
-                                                                           strict=True)]
-    return {"format": "rrt-inhand-plan", "version": 1, "scenario": S1, "robust": True,
-            "segments": [{"mode": S1["mode"], "steps": steps}],
-            "final": {"angle": float(a[-1]), "grasp": g.tolist(),
-                      "gripper_world": (rot2(a[-1]) @ g).tolist()}}
-
-
-def render(page: Path, tmp: Path) -> tuple[float, bool]:
-    png = tmp / (page.stem + ".png")
-    cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--enable-unsafe-swiftshader",
-           "--disable-gpu", "--no-first-run", "--disable-background-networking",
-           "--disable-component-update", "--disable-sync", f"--user-data-dir={tmp / 'profile'}",
-           "--window-size=800,600", "--virtual-time-budget=5000", f"--screenshot={png}",
-           page.as_uri()]
+def _chromium(page: Path, tmp: Path, dump: bool) -> tuple[float, float | None]:
+    """(wall s, in-page ready ms or None) of one headless Chromium run on ``page``."""
+    exe = chromium_path()
+    cmd = [exe, "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
+           "--no-first-run", "--disable-background-networking", "--disable-component-update",
+           "--disable-sync", f"--user-data-dir={tmp / 'profile'}", "--window-size=1200,700"]
+    cmd += ["--dump-dom"] if dump else [f"--screenshot={tmp / 'shot.png'}"]
     t0 = time.perf_counter()
-    subprocess.run(cmd, capture_output=True, timeout=300, check=False)
-    dt = time.perf_counter() - t0
-    ok = False
-    if png.exists():
-        from PIL import Image
+    res = subprocess.run(cmd + [page.as_uri()], capture_output=True, text=True, timeout=300,
+                         check=False)
+    wall = time.perf_counter() - t0
+    m = re.search(r'data-rrt-ready-ms="(\d+)"', res.stdout) if dump else None
+    return wall, (float(m.group(1)) if m else None)
 
-        img = np.asarray(Image.open(png).convert("RGB")).astype(int)
-        ok = bool((np.abs(img - 255).sum(axis=2) > 30).mean() > 0.02)  # something drawn
-    return dt, ok
+
+def _export(plan, tree, path: Path, repeat: int) -> tuple[float, float, int]:
+    best, n = math.inf, 0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        scene = build_scene(plan=plan, tree=tree)
+        path.write_text(static_html(scene), encoding="utf-8")
+        best = min(best, time.perf_counter() - t0)
+        n = len(scene.commands)
+    return best, path.stat().st_size / 1e6, n
+
+
+def _open(path: Path, tmp: Path, render: bool) -> str:
+    if not render:
+        return f"{'-':>9} {'-':>7}"
+    wall, _ = _chromium(path, tmp, dump=False)
+    _, ready = _chromium(path, tmp, dump=True)
+    return f"{('-' if ready is None else f'{ready / 1e3:.2f}'):>9} {wall:>7.2f}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--edges", type=int, nargs="+", default=[1000, 3000, 10000])
-    ap.add_argument("--repeat", type=int, default=3, help="export timings: best of N")
+    ap.add_argument("--steps", type=int, nargs="+", default=[45, 500, 2000])
+    ap.add_argument("--repeat", type=int, default=2, help="export timings: best of N")
     ap.add_argument("--no-render", action="store_true")
     args = ap.parse_args()
-    plan = s1_plan()
-    print(f"{'edges':>7} {'build s':>8} {'html s':>7} {'export s':>9} {'size MB':>8} "
-          f"{'commands':>8} {'render s':>9} {'drawn':>6}")
+    render = not args.no_render and chromium_path() is not None
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        if render:
+            empty = tmp / "empty.html"
+            empty.write_text("<!DOCTYPE html><html><body>empty</body></html>")
+            print(f"empty page: wall {_chromium(empty, tmp, dump=False)[0]:.2f} s "
+                  "(browser start-up)\n")
+        s2_plan = GreedyPlanner().solve(PlanningProblem(load_scenario("s2-two-point")))
+        print(f"trees with the {len(s2_plan.steps)}-step S2 plan")
+        print(f"{'edges':>7} {'export s':>9} {'size MB':>8} {'commands':>8} {'ready s':>9} "
+              f"{'wall s':>7}")
         for n in args.edges:
-            tree = synthetic_pivot_tree(n, seed=0)
-            best = (math.inf, math.inf, math.inf)
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                scene = build_scene(plan=plan, tree=tree)
-                t1 = time.perf_counter()
-                page = static_html(scene)
-                path = tmp / f"tree{n}.html"
-                path.write_text(page, encoding="utf-8")
-                t2 = time.perf_counter()
-                best = min(best, (t2 - t0, t1 - t0, t2 - t1))
-            size = path.stat().st_size / 1e6
-            if args.no_render or not CHROMIUM.exists():
-                rt, ok = "-", "-"
-            else:
-                r, drawn = render(path, tmp)
-                rt, ok = f"{r:.2f}", "yes" if drawn else "NO"
-            print(f"{n:>7} {best[1]:>8.3f} {best[2]:>7.3f} {best[0]:>9.3f} {size:>8.2f} "
-                  f"{len(scene.commands):>8} {rt:>9} {ok:>6}")
+            page = tmp / f"tree{n}.html"
+            t, size, cmds = _export(s2_plan, synthetic_pivot_tree(n, seed=0), page, args.repeat)
+            print(f"{n:>7} {t:>9.3f} {size:>8.2f} {cmds:>8} {_open(page, tmp, render)}")
+        print("\nlong S1 plans (no tree)")
+        print(f"{'steps':>7} {'export s':>9} {'size MB':>8} {'commands':>8} {'ready s':>9} "
+              f"{'wall s':>7} {'duration s':>10}")
+        s1 = load_scenario("s1-single-pivot")
+        for n in args.steps:
+            plan = GreedyPlanner().solve(PlanningProblem(s1, step=math.radians(29.0 / n)))
+            page = tmp / f"plan{n}.html"
+            t, size, cmds = _export(plan, None, page, args.repeat)
+            dur = plan.waypoint_rows()[-1]["time_s"]
+            print(f"{len(plan.steps):>7} {t:>9.3f} {size:>8.2f} {cmds:>8} "
+                  f"{_open(page, tmp, render)} {dur:>10.2f}")
 
 
 if __name__ == "__main__":

@@ -99,6 +99,8 @@ var RRT = {{ bbox: {bbox}, fov: {fov}, margin: {margin}, times: {times}, angles:
   }}
   rrtFit();
   window.addEventListener("resize", rrtFit);
+  viewer.render();  // the first frame, drawn synchronously
+  document.body.setAttribute("data-rrt-ready-ms", performance.now().toFixed(0));
   var anim = viewer.animator;
   // keep the last pose when the animation ends (meshcat rewinds to the start)
   anim.update = function () {{
