@@ -566,12 +566,18 @@ def test_viewer_starts_serves_and_stops_without_leftovers():
 def test_serve_stops_on_ctrl_c():
     lines: list[str] = []
     viewer = MeshcatViewer()
-    timer = threading.Timer(1.5, _thread.interrupt_main)  # Ctrl-C in the main thread
-    timer.start()
-    try:
-        serve(build_scene(S1), out=lines.append, poll_seconds=0.05, viewer=viewer)
-    finally:
-        timer.cancel()
+    serving = threading.Event()
+
+    def out(line: str) -> None:
+        lines.append(line)
+        serving.set()
+
+    def ctrl_c() -> None:  # Ctrl-C in the main thread once the URL is printed
+        if serving.wait(60):
+            _thread.interrupt_main()
+
+    threading.Thread(target=ctrl_c, daemon=True).start()
+    serve(build_scene(S1), out=out, poll_seconds=0.05, viewer=viewer)
     assert lines[0].startswith("meshcat viewer: http://127.0.0.1:") and "Ctrl-C" in lines[0]
     assert lines[-1] == "stopping the meshcat viewer"
     assert not viewer.running

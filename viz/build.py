@@ -173,13 +173,14 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,  # 
                     angles=frames.angles, loads=step_loads_)
         if panels:
             legend.append(("current state", style.marker_color))
-        robust_label = "robust cone" if frames.robust else "planning cone (nominal)"
-        if step_loads_ and not frames.robust and any(ld.robust is not None
-                                                     for ld in step_loads_.values()):
-            robust_label = "robust cone (vertex rule)"
-        if step_loads_:
-            legend.append(("nominal cone", style.nominal_cone_color))
-        legend += [(robust_label, style.cone_color), ("gripper direction", style.direction_color)]
+        lds = step_loads_.values()
+        if any(ld.nominal is not None for ld in lds) or not frames.robust:
+            legend.append(("nominal cone" if frames.robust or step_loads_ else
+                           "nominal cone (planning)", style.nominal_cone_color))
+        if frames.robust or any(ld.robust is not None for ld in lds):
+            legend.append(("robust cone" if frames.robust else "robust cone (vertex rule)",
+                           style.cone_color))
+        legend.append(("gripper direction", style.direction_color))
         if step_loads_:
             k = force_scale(step_loads_, geom)
             legend += [(f"contact force ({1e3 * k:.1f} mm/N)", style.force_color),

@@ -236,7 +236,8 @@ def cone_part_keys(lo: float, hi: float, radius: float) -> list[tuple[float, lis
 def _draw_plan_nodes(canvas: Canvas, anim: ma.Animation, frames: PlanFrames, style: Style,
                      radius: float, keys: np.ndarray, t_keys: np.ndarray,
                      loads: dict[int, StepLoads]) -> None:
-    """The cones (``gripper/cone/{nominal, robust}/part<j>``) and the direction
+    """The cones (``gripper/cone/{nominal, robust}/part<j>``: the computed ones, else the
+    plan's stored cone in the slot the plan's ``robust`` names) and the direction
     (``gripper/cone/direction``), keyed at the steps ``keys`` (times ``t_keys``; the last key
     repeats the last step at the plan's end)."""
     z = style.z_front
@@ -246,11 +247,12 @@ def _draw_plan_nodes(canvas: Canvas, anim: ma.Animation, frames: PlanFrames, sty
     robust, nominal = [], []
     for i in steps:
         ld = loads.get(int(i))
-        c = (ld.robust.lo, ld.robust.hi) if ld is not None and ld.robust is not None else (
-            float(frames.cones[i][0]), float(frames.cones[i][1]))
-        robust.append(c)
-        nominal.append((ld.nominal.lo, ld.nominal.hi) if ld is not None and ld.nominal
-                       is not None else None)
+        stored = (float(frames.cones[i][0]), float(frames.cones[i][1]))
+        r = ld.robust if ld is not None else None
+        nm = ld.nominal if ld is not None else None
+        robust.append((r.lo, r.hi) if r is not None else (stored if frames.robust else None))
+        nominal.append((nm.lo, nm.hi) if nm is not None else (
+            None if frames.robust else stored))
     node = canvas.root["gripper"]["cone"]
     for name, cones, r, color, opacity, dz in (
             ("robust", robust, radius, style.cone_color, style.cone_opacity, 0.0),
