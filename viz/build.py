@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import meshcat.geometry as mg
 import numpy as np
 
 from contact_modes import ContactModesError, Scenario
@@ -25,6 +26,7 @@ from .scene import (
     draw_gripper,
     draw_object,
     fit_view,
+    ribbon_mesh,
     rot2,
     setup_viewer,
 )
@@ -150,6 +152,14 @@ def build_scene(scenario: Any = None, plan: Any = None, tree: Any = None, *,  # 
     elif panels:
         draw_tree(canvas, SearchTree(np.zeros((0, 3)), np.zeros((0, 2), dtype=int), (), ()),
                   style, view.height_m, panels, solution_states=states)
+    if frames is not None and (tree is None or not tree.solution):
+        # the plan's gripper (grasp centre) path in the world, as the tree's solution would be
+        pts, faces = ribbon_mesh(frames.gripper_world, style.solution_width * view.height_m,
+                                 style.z_tree + 6e-4)
+        if len(faces):
+            canvas.root["markers"]["path"].set_object(
+                mg.TriangularMeshGeometry(pts, faces),
+                mg.MeshBasicMaterial(color=style.solution_color))
     if panels:
         draw_panel_axes(canvas, panels, style)
         start_state = states[0] if states is not None else (
