@@ -4,8 +4,10 @@ The tree value is plain: vertices are states ``[phi (rad), gx, gy (m, object fra
 are ``(parent, child)`` vertex indices, each edge carries the world path of the grasp centre
 along it (``(k, 2)``, m) and a contact-mode label. Edges are coloured by mode, the solution
 path is emphasised with a ribbon. The state-space drawing has two panels placed to the right of
-the world drawing, at the world drawing's scale: angle (deg, horizontal) against the grasp
-offset ``gx`` (top) and ``gy`` (bottom).
+the world drawing, as tall together as the world drawing: object angle (deg, horizontal,
+increasing to the right) against the grasp offset ``gx`` (top) and ``gy`` (bottom) in mm, with
+frames, round ticks and numbers, axis titles, the start state, the goal angle (and goal grasp),
+the tree faint in its mode colours with its vertices as dots, and the solution as a ribbon.
 """
 
 from __future__ import annotations
@@ -91,14 +93,14 @@ def nice_ticks(lo: float, hi: float, target: int = 5) -> np.ndarray:
 
 
 def _tick_text(values: np.ndarray) -> list[str]:
-    """Tick labels with the fewest decimals that tell the values apart."""
+    """Tick labels with the fewest decimals (up to 3) that tell the values apart."""
+    vals = np.round(np.asarray(values, dtype=float), 9) + 0.0  # no "-0"
     for dec in range(0, 4):
-        texts = [f"{v:.{dec}f}" for v in values]
-        if len(set(texts)) == len(texts) and np.allclose([float(t) for t in texts], values,
-                                                         atol=1e-9 + 1e-6 * np.ptp(values)):
-            return [t.replace("-0" if dec == 0 else "-0.", "0" if dec == 0 else "0.")
-                    if float(t) == 0 else t for t in texts]
-    return [f"{v:.3g}" for v in values]
+        texts = [f"{v:.{dec}f}" for v in vals]
+        if len(set(texts)) == len(texts) and np.allclose([float(t) for t in texts], vals,
+                                                         atol=1e-9 + 1e-6 * np.ptp(vals)):
+            return texts
+    return [f"{v:.3g}" for v in vals]
 
 
 PANEL_LEFT = 0.24
