@@ -133,6 +133,8 @@ def _draw_tree_and_space(canvas: Canvas, geom: ScenarioGeometry, tree: SearchTre
     if tree is not None:
         colors = draw_tree(canvas, tree, style, view.height_m, panels, solution_states=states)
         legend += [(f"tree: {m}", faint(c)) for m, c in colors.items()]
+        if panels and len(tree.vertices):
+            legend.append(("tree vertices", style.vertex_color))
     elif panels:
         draw_tree(canvas, SearchTree(np.zeros((0, 3)), np.zeros((0, 2), dtype=int), (), ()),
                   style, view.height_m, panels, solution_states=states)

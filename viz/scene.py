@@ -68,6 +68,7 @@ class Style:
     goal_color: int = 0x7F3FBF
     marker_color: int = 0x000000
     axis_color: int = 0x505050
+    vertex_color: int = 0x6E6E6E
     direction_color: int = 0x000000
     mode_palette: tuple[int, ...] = DEFAULT_PALETTE
     solution_color: int = 0xE6007E
@@ -88,7 +89,7 @@ class Style:
                      "pad_color", "contact_color", "cone_color", "direction_color",
                      "solution_color", "panel_color", "background_color", "nominal_cone_color",
                      "force_color", "gravity_color", "start_color", "goal_color", "marker_color",
-                     "axis_color"):
+                     "axis_color", "vertex_color"):
             _check_color(name, getattr(self, name))
         palette = tuple(self.mode_palette)
         if not palette:

@@ -197,10 +197,10 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
             pn["edges"].set_object(segments_object(pa, pb, edge_rgb, z + 3e-4))
             dots = np.column_stack([panel.map(tree.vertices), np.full(len(tree.vertices),
                                                                       z + 9e-4)])
-            vcol = np.tile(hex_to_rgb(faint(style.panel_color, 0.3)), (len(dots), 1))
+            vcol = np.tile(hex_to_rgb(style.vertex_color), (len(dots), 1))
             pn["vertices"].set_object(mg.Points(
                 mg.PointsGeometry(dots.T.astype(np.float32), vcol.T.astype(np.float32)),
-                mg.PointsMaterial(size=0.6 * width / math.tan(math.radians(0.5 * style.fov_deg)),
+                mg.PointsMaterial(size=0.9 * width / math.tan(math.radians(0.5 * style.fov_deg)),
                                   color=0xFFFFFF)))
         if solution_states is not None and len(solution_states) > 1:
             pts, faces = ribbon_mesh(panel.map(solution_states), 0.7 * width, z + 6e-4)
