@@ -12,6 +12,7 @@ __all__ = [
     "NoPlanFound",
     "NotCertified",
     "PlanFormatError",
+    "PlanRefused",
     "RobotError",
     "RrtInhandError",
     "ScenarioError",
@@ -42,6 +43,15 @@ class ScenarioError(RrtInhandError):
         self.expected = expected
         super().__init__(f"{key}: got {_short(value)}, expected {expected}")
 
+    @classmethod
+    def file(cls, path: str, problem: str) -> ScenarioError:
+        """The scenario file itself is unusable (missing, not a regular file, too large, not
+        UTF-8, not TOML): ``str(err)`` is ``"PATH: PROBLEM"``."""
+        err = cls.__new__(cls)
+        err.key, err.value, err.expected = "(file)", path, problem
+        Exception.__init__(err, f"{path}: {problem}")
+        return err
+
 
 def _short(value: object) -> str:
     text = repr(value)
@@ -50,6 +60,11 @@ def _short(value: object) -> str:
 
 class PlanFormatError(RrtInhandError):
     """A plan, tree or mode-graph file is malformed, of another format or of another version."""
+
+
+class PlanRefused(PlanFormatError):
+    """The executor's pre-flight check found a plan contradicting itself or its scenario
+    (exit 2); nothing was sent to the robot."""
 
 
 class NoPlanFound(RrtInhandError):
