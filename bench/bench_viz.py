@@ -4,9 +4,10 @@ headless Chromium.
 Run: ``python bench/bench_viz.py [--edges 1000 3000 10000] [--steps 45 500 2000] [--repeat N]
 [--no-render]``. Prints two tables; no assertions.
 
-1. Trees: synthetic RRT-like trees (``viz.tree.synthetic_pivot_tree``) of ``--edges`` edges
-   with the 45-step S2 plan (``s2-two-point``, robust greedy). Target (issue 15): a 10k-edge
-   tree with a 45-step animation under 10 MB; export (issue 5) under 1 s.
+1. Trees: synthetic RRT-like trees (``viz.tree.synthetic_pivot_tree``) of ``--edges`` edges,
+   ``--points`` points per edge path, with the 45-step S2 plan (``s2-two-point``, robust
+   greedy). Target (issue 15): a 10k-edge tree with a 45-step animation under 10 MB; export
+   (issue 5) under 1 s.
 2. Long plans: robust greedy plans of S1 (89 -> 60 deg) with ``--steps`` steps (29 deg / steps
    per step). Target (issue 15): a 2k-step plan page opens in under 5 s.
 
@@ -71,6 +72,8 @@ def _open(path: Path, tmp: Path, render: bool) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--edges", type=int, nargs="+", default=[1000, 3000, 10000])
+    ap.add_argument("--points", type=int, nargs="+", default=[5, 11],
+                    help="points per tree edge path (the project's S2 trees have 2 to 11)")
     ap.add_argument("--steps", type=int, nargs="+", default=[45, 500, 2000])
     ap.add_argument("--repeat", type=int, default=2, help="export timings: best of N")
     ap.add_argument("--no-render", action="store_true")
@@ -85,12 +88,15 @@ def main() -> None:
                   "(browser start-up)\n")
         s2_plan = GreedyPlanner().solve(PlanningProblem(load_scenario("s2-two-point")))
         print(f"trees with the {len(s2_plan.steps)}-step S2 plan")
-        print(f"{'edges':>7} {'export s':>9} {'size MB':>8} {'commands':>8} {'ready s':>9} "
-              f"{'wall s':>7}")
-        for n in args.edges:
-            page = tmp / f"tree{n}.html"
-            t, size, cmds = _export(s2_plan, synthetic_pivot_tree(n, seed=0), page, args.repeat)
-            print(f"{n:>7} {t:>9.3f} {size:>8.2f} {cmds:>8} {_open(page, tmp, render)}")
+        print(f"{'edges':>7} {'points':>6} {'export s':>9} {'size MB':>8} {'commands':>8} "
+              f"{'ready s':>9} {'wall s':>7}")
+        for k in args.points:
+            for n in args.edges:
+                page = tmp / f"tree{n}-{k}.html"
+                tree = synthetic_pivot_tree(n, seed=0, points_per_edge=k)
+                t, size, cmds = _export(s2_plan, tree, page, args.repeat)
+                print(f"{n:>7} {k:>6} {t:>9.3f} {size:>8.2f} {cmds:>8} "
+                      f"{_open(page, tmp, render)}")
         print("\nlong S1 plans (no tree)")
         print(f"{'steps':>7} {'export s':>9} {'size MB':>8} {'commands':>8} {'ready s':>9} "
               f"{'wall s':>7} {'duration s':>10}")

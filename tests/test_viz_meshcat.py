@@ -328,8 +328,8 @@ def test_tree_from_planner_states_keeps_three_columns_and_draws_without_world_pa
     assert t.vertices.shape == (2, 3) and t.edge_modes == ("tree",)
     assert t.edge_paths[0].shape == (0, 2)
     paths = {c["path"] for c in decode(build_scene(S1, tree=t)) if c["type"] == "set_object"}
-    assert "/meshcat/rrt_inhand/tree/state_space/gx/edges" in paths
-    assert "/meshcat/rrt_inhand/tree/world/edges" not in paths
+    assert "/meshcat/rrt_inhand/tree/state_space/gx/edges/m0" in paths
+    assert not any(p.startswith("/meshcat/rrt_inhand/tree/world/edges") for p in paths)
 
 
 def test_tree_errors():
@@ -349,11 +349,16 @@ def test_tree_segments_and_state_space_panels():
     tree = synthetic_pivot_tree(40, seed=2, points_per_edge=4)
     scene = build_scene(S1, tree=tree)
     cmds = {c["path"]: c for c in decode(scene) if c["type"] == "set_object"}
-    world = cmds["/meshcat/rrt_inhand/tree/world/edges"]["object"]
-    n_pos = world["geometries"][0]["data"]["attributes"]["position"]["array"]
-    assert len(n_pos.data) == 40 * 3 * 2 * 3 * 4  # 3 segments per edge, 2 points, xyz float32
+    # one single-colour object per mode (no colour attribute), all edges' segments together
+    world = [cmds[p]["object"] for p in cmds if p.startswith("/meshcat/rrt_inhand/tree/world/"
+                                                             "edges/m")]
+    assert len(world) == len(set(tree.edge_modes))
+    attrs = [w["geometries"][0]["data"]["attributes"] for w in world]
+    assert all(set(a) == {"position"} for a in attrs)
+    # 3 segments per edge, 2 points each, xyz float32
+    assert sum(len(a["position"]["array"].data) for a in attrs) == 40 * 3 * 2 * 3 * 4
     for comp in ("gx", "gy"):
-        assert f"/meshcat/rrt_inhand/tree/state_space/{comp}/edges" in cmds
+        assert f"/meshcat/rrt_inhand/tree/state_space/{comp}/edges/m0" in cmds
         assert f"/meshcat/rrt_inhand/tree/state_space/{comp}/solution" in cmds
     top, bottom = scene.info["panels"]
     assert top.x0 > scene.info["world_box"][1][0]  # beside the world drawing

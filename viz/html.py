@@ -51,10 +51,12 @@ html, body {{ margin: 0; height: 100%; overflow: hidden; background: {background
   margin-right: 4px; vertical-align: middle; }}
 #rrt-bar {{ position: absolute; left: 0; bottom: 0; right: {side}px; height: {bar}px;
   display: {bar_display}; align-items: center; gap: 8px; padding: 0 8px; box-sizing: border-box;
-  border-top: 1px solid #ccc; background: #f4f4f4; }}
+  border-top: 1px solid #ccc; background: #f4f4f4; overflow: hidden; }}
 #rrt-bar input[type=range] {{ flex: 1; }}
 #rrt-play {{ width: 56px; }}
-#rrt-time {{ font-variant-numeric: tabular-nums; white-space: nowrap; }}
+#rrt-bar input[type=range] {{ min-width: 60px; }}
+#rrt-time {{ font-variant-numeric: tabular-nums; white-space: nowrap; overflow: hidden;
+  text-overflow: ellipsis; min-width: 0; }}
 </style>
 </head>
 <body>

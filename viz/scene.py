@@ -349,14 +349,17 @@ def hex_to_rgb(color: int) -> np.ndarray:
     return np.array([(color >> 16) & 255, (color >> 8) & 255, color & 255], dtype=float) / 255.0
 
 
-def segments_object(points_a: np.ndarray, points_b: np.ndarray, colors: np.ndarray,
+def segments_object(points_a: np.ndarray, points_b: np.ndarray, colors: np.ndarray | int,
                     z: float) -> mg.LineSegments:
-    """meshcat ``LineSegments`` from a[i] to b[i] (each (n, 2), m) with per-segment RGB."""
+    """meshcat ``LineSegments`` from a[i] to b[i] (each (n, 2), m): per-segment RGB ``colors``
+    (n, 3), or one colour 0xRRGGBB for all (no colour attribute: half the data)."""
     n = len(points_a)
     pos = np.empty((2 * n, 3), dtype=np.float32)
     pos[0::2, :2] = points_a
     pos[1::2, :2] = points_b
     pos[:, 2] = z
+    if isinstance(colors, int):
+        return mg.LineSegments(mg.PointsGeometry(pos.T), mg.LineBasicMaterial(color=colors))
     col = np.repeat(np.asarray(colors, dtype=np.float32), 2, axis=0)
     return mg.LineSegments(mg.PointsGeometry(pos.T, col.T), mg.LineBasicMaterial(vertexColors=True))
 

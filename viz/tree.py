@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import meshcat.geometry as mg
 import meshcat.transformations as mtf
@@ -155,16 +156,16 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
     """Draw the tree in the world and in the given state-space panels; return mode colours.
 
     World: the grasp-centre path of every edge as line segments in a faint version of the
-    edge's mode colour (:func:`faint`), at ``style.z_tree``; the solution path as a ribbon
+    edge's mode colour (:func:`faint`), one object per mode (``tree/world/edges/m<k>``, ``k``
+    in order of first appearance), at ``style.z_tree``; the solution path as a ribbon
     ``style.solution_width * view_height`` wide in ``style.solution_color``. Panels: each edge
     as a straight faint segment between its end states, the vertices as dots, and the solution
     (``solution_states`` when given, e.g. the plan's, else the tree's) as a ribbon over the
     edges; the vertex dots lie over the ribbon, so a tree along the solution stays visible.
     """
     colors = mode_colors(tree.edge_modes, style.mode_palette)
-    rgb = {m: hex_to_rgb(faint(c)) for m, c in colors.items()}
-    edge_rgb = (np.array([rgb[m] for m in tree.edge_modes]) if tree.edge_modes
-                else np.zeros((0, 3)))
+    mode_index = {m: k for k, m in enumerate(colors)}
+    edge_mode = np.array([mode_index[m] for m in tree.edge_modes], dtype=int)
     node = canvas.root["tree"]
     z = style.z_tree
     width = style.solution_width * view_height
@@ -175,8 +176,8 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
     if counts.sum() > 0:
         a = np.concatenate([p[:-1] for p in tree.edge_paths if len(p) > 1])
         b = np.concatenate([p[1:] for p in tree.edge_paths if len(p) > 1])
-        col = np.repeat(edge_rgb, counts, axis=0)
-        node["world"]["edges"].set_object(segments_object(a, b, col, z + 3e-4))
+        seg_mode = np.repeat(edge_mode, counts)
+        _by_mode(node["world"]["edges"], a, b, seg_mode, colors, z + 3e-4)
     if sol:
         parts = [tree.edge_paths[i] if fwd else tree.edge_paths[i][::-1] for i, fwd in sol]
         parts = [p for p in parts if len(p)]
@@ -194,7 +195,7 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
         if len(tree.edges):
             pa = panel.map(tree.vertices[tree.edges[:, 0]])
             pb = panel.map(tree.vertices[tree.edges[:, 1]])
-            pn["edges"].set_object(segments_object(pa, pb, edge_rgb, z + 3e-4))
+            _by_mode(pn["edges"], pa, pb, edge_mode, colors, z + 3e-4)
             dots = np.column_stack([panel.map(tree.vertices), np.full(len(tree.vertices),
                                                                       z + 9e-4)])
             vcol = np.tile(hex_to_rgb(style.vertex_color), (len(dots), 1))
@@ -208,6 +209,15 @@ def draw_tree(canvas: Canvas, tree: SearchTree, style: Style, view_height: float
                 pn["solution"].set_object(mg.TriangularMeshGeometry(pts, faces),
                                           mg.MeshBasicMaterial(color=style.solution_color))
     return colors
+
+
+def _by_mode(node: Any, a: np.ndarray, b: np.ndarray, seg_mode: np.ndarray,
+             colors: dict[Hashable, int], z: float) -> None:
+    """Segments a[i] -> b[i] as one faint single-colour object per mode: ``node/m<k>``."""
+    for k, color in enumerate(colors.values()):
+        sel = seg_mode == k
+        if sel.any():
+            node[f"m{k}"].set_object(segments_object(a[sel], b[sel], faint(color), z))
 
 
 def draw_panel_axes(canvas: Canvas, panels: Sequence[StatePanel], style: Style) -> None:
@@ -238,8 +248,8 @@ def draw_panel_axes(canvas: Canvas, panels: Sequence[StatePanel], style: Style) 
         for v in vg:
             seg_a.append(np.array([panel.x0, v]))
             seg_b.append(np.array([panel.x0 - tick, v]))
-        dark = np.tile(hex_to_rgb(style.axis_color), (len(seg_a), 1))
-        pn["frame"].set_object(segments_object(np.array(seg_a), np.array(seg_b), dark, z))
+        pn["frame"].set_object(segments_object(np.array(seg_a), np.array(seg_b),
+                                               style.axis_color, z))
         for i, (u, text) in enumerate(zip(ua, _tick_text(a_t), strict=True)):
             draw_label(pn[f"tick_a{i}"], text, np.array([u, panel.y0 - tick - 0.75 * text_h]),
                        text_h, z)
