@@ -19,14 +19,15 @@ def register(sub) -> None:
     """Add ``rrt-inhand view PLAN [--tree T.json] [--html out.html]`` to ``sub``."""
     s = sub.add_parser(
         "view", help="show a plan (and its search tree) in a local meshcat viewer",
-        description="Without --html: start a meshcat server on 127.0.0.1, print its URL and "
-                    "serve until Ctrl-C. With --html: write a self-contained page and exit.")
+        description="Without --html/--png: start a meshcat server on 127.0.0.1, print its URL "
+                    "and serve until Ctrl-C. With --html: write a self-contained page and exit; "
+                    "with --png: also (or only) a picture of that page (headless Chromium).")
     s.add_argument("plan", help="plan JSON file")
     s.add_argument("--tree", help="search tree JSON file (rrt-inhand plan --tree)")
     s.add_argument("--html", type=output_path(".html"),
                    help="write this self-contained HTML page instead of serving")
     s.add_argument("--png", type=output_path(".png"),
-                   help="also render the page to this picture with headless Chromium")
+                   help="render the page to this picture with headless Chromium and exit")
     s.add_argument("--at-time", type=bounded(0.0, 1e6, what=" s"), default=None, metavar="S",
                    help="open the page (and take the picture) paused at this time (s) of the plan")
     s.add_argument("--size", type=integer(200, 4000), nargs=2, default=(1200, 700),
