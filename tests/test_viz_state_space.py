@@ -242,3 +242,21 @@ def test_opened_controls_do_not_cover_the_drawing(s2_plan, tmp_path):
     side = np.abs(opened[:, w + 1:] - closed[:, w + 1:]).sum(axis=2) > 30
     assert side.mean() > 0.05  # the panel did open, in the right column
     assert np.array_equal(opened[:h, :w], closed[:h, :w])  # the drawing did not change
+
+
+def test_page_reads_out_the_forces_of_the_arrows(s2_scene, tmp_path):
+    import json
+    import re
+
+    from viz.html import static_html
+
+    page = static_html(s2_scene)
+    m = re.search(r"load_steps: (\[[^\]]*\]), forces: (\[.*?\]\]), gravity: ([0-9.e+-]+) \}",
+                  page)
+    assert m, "force read-out data missing"
+    steps, forces, gravity = json.loads(m.group(1)), json.loads(m.group(2)), float(m.group(3))
+    loads = s2_scene.info["loads"]
+    assert steps == sorted(loads)
+    for k, f in zip(steps, forces, strict=True):
+        assert f == pytest.approx(np.linalg.norm(loads[k].contact_forces, axis=1), rel=1e-5)
+    assert gravity == pytest.approx(0.085 * 9.81, rel=1e-5)  # S2's 0.085 kg (MECHANICS 9)

@@ -72,7 +72,7 @@ html, body {{ margin: 0; height: 100%; overflow: hidden; background: {background
 var pane = document.getElementById("meshcat-pane");
 var viewer = new MeshCat.Viewer(pane);
 var RRT = {{ bbox: {bbox}, fov: {fov}, margin: {margin}, times: {times}, angles: {angles},
-  steps: {steps} }};
+  steps: {steps}, load_steps: {load_steps}, forces: {forces}, gravity: {gravity} }};
 (function () {{
   var side = document.getElementById("rrt-side");
   side.insertBefore(viewer.gui.domElement, side.firstChild);
@@ -123,8 +123,16 @@ var RRT = {{ bbox: {bbox}, fov: {fov}, margin: {margin}, times: {times}, angles:
   function show() {{
     var t = anim.time || 0, k = stepAt(t);
     slider.value = t;
-    label.textContent = "t " + t.toFixed(2) + " / " + T.toFixed(2) + " s   step " +
-      Math.min(k, RRT.steps) + " / " + RRT.steps + "   angle " + RRT.angles[k].toFixed(1) + " deg";
+    var text = "t " + t.toFixed(2) + " / " + T.toFixed(2) + " s \u00b7 step " +
+      Math.min(k, RRT.steps) + " / " + RRT.steps + " \u00b7 angle " + RRT.angles[k].toFixed(1) +
+      " deg";
+    var j = -1;
+    for (var i = 0; i < RRT.load_steps.length && RRT.load_steps[i] <= Math.min(k, RRT.steps - 1); i++) j = i;
+    if (j >= 0 && RRT.forces[j].length) {{
+      text += " \u00b7 contact forces " + RRT.forces[j].map(function (f) {{ return f.toFixed(2); }})
+        .join(", ") + " N, gravity " + RRT.gravity.toFixed(2) + " N";
+    }}
+    label.textContent = text;
     play.textContent = anim.playing ? "pause" : "play";
     requestAnimationFrame(show);
   }}
@@ -196,7 +204,19 @@ def static_html(scene: Scene, *, legend: bool = True, at_time: float | None = No
         duration=f"{float(times[-1]):.6f}" if has_anim else "0",
         bbox=_js_numbers([x0, y0, x1, y1], 9), fov=f"{scene.view.fov_deg:.9g}",
         margin=f"{scene.view.margin:.9g}", times=_js_numbers(times if has_anim else [], 9),
-        angles=_js_numbers(angles, 6), steps=int(scene.info.get("n_steps", 0)))
+        angles=_js_numbers(angles, 6), steps=int(scene.info.get("n_steps", 0)),
+        **_force_data(scene.info.get("loads") or {}))
+
+
+def _force_data(loads: dict) -> dict[str, str]:
+    """The playback bar's force read-out: per step with loads, the contact forces' magnitudes
+    (N, the arrows), and the gravity load (N)."""
+    steps = sorted(loads)
+    forces = ",".join(_js_numbers(np.linalg.norm(loads[i].contact_forces, axis=1), 6)
+                      for i in steps)
+    gravity = float(np.linalg.norm(loads[steps[0]].gravity)) if steps else 0.0
+    return {"load_steps": "[" + ",".join(str(int(i)) for i in steps) + "]",
+            "forces": f"[{forces}]", "gravity": f"{gravity:.6g}"}
 
 
 def write_static_html(scene: Scene, path: str | os.PathLike[str], *, legend: bool = True,
