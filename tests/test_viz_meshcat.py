@@ -206,7 +206,7 @@ def test_plan_frames_keep_the_pivot_vertex_at_the_origin():
 def test_plan_errors_name_the_key():
     plan = s1_plan()
     del plan["segments"][0]["steps"][3]["angle"]
-    with pytest.raises(PlanFormatError, match=r"segments\.0\.steps\.3\.angle"):
+    with pytest.raises(PlanFormatError, match=r"segments\[0\]\.steps\[3\]\.angle"):
         plan_frames(plan)
     with pytest.raises(PlanFormatError, match="format"):
         plan_frames(dict(s1_plan(), format="other"))

@@ -15,7 +15,7 @@ from rrt_inhand.formats.trajectory import Trajectory
 from rrt_inhand.formats.tree import SearchTree, tree_from_dict
 
 from .loads import StepLoads, step_loads
-from .plan import PlanFrames, draw_plan, drawn_steps, force_scale, plan_frames, plan_start_gripper
+from .plan import PlanFrames, draw_plan, drawn_steps, force_scale, placed_plan_frames
 from .plan import plan_times as _plan_times
 from .scene import (
     Canvas,
@@ -103,9 +103,7 @@ def _first_pose(geom: ScenarioGeometry, plan: dict | None):
     if plan is None:
         angle0, p_obj0 = geom.start_pose()
         return None, angle0, p_obj0, p_obj0 + rot2(angle0) @ geom.grasp_obj
-    start = plan.get("start")
-    needs_start = not (isinstance(start, dict) and "gripper_world" in start)
-    frames = plan_frames(plan, plan_start_gripper(geom, plan) if needs_start else None)
+    frames = placed_plan_frames(geom, plan)
     return (frames, float(frames.angles[0]), frames.object_origin_world()[0],
             frames.gripper_world[0])
 

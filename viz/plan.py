@@ -19,6 +19,7 @@ import meshcat.transformations as mtf
 import numpy as np
 
 from rrt_inhand.errors import PlanFormatError
+from rrt_inhand.formats.plan import Plan, plan_from_dict
 from rrt_inhand.formats.trajectory import Trajectory, time_parameterise
 
 from .loads import StepLoads
@@ -35,22 +36,6 @@ from .scene import (
     rot2,
 )
 from .tree import StatePanel
-
-
-def _vec(value: object, key: str, n: int = 2) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlanFormatError(f"{key}: got {value!r}, expected {n} numbers") from None
-    if a.shape != (n,) or not np.all(np.isfinite(a)):
-        raise PlanFormatError(f"{key}: got {value!r}, expected {n} finite numbers")
-    return a
-
-
-def _num(value: object, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise PlanFormatError(f"{key}: got {value!r}, expected a finite number")
-    return float(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,82 +82,68 @@ class PlanFrames:
         return self.gripper_world - rg
 
 
-def plan_frames(plan: dict[str, Any], start_gripper_world: np.ndarray | None = None) -> PlanFrames:
-    """Read a plan dict into :class:`PlanFrames`.
+def _places_itself(plan: dict[str, Any]) -> bool:
+    """Whether a plan dict says where it is in the world (``start`` or per-step
+    ``gripper_world``); other tools' files may give only the deltas."""
+    start = plan.get("start")
+    if isinstance(start, dict) and "gripper_world" in start:
+        return True
+    segs = plan.get("segments")
+    try:
+        return "gripper_world" in segs[0]["steps"][0]
+    except (TypeError, KeyError, IndexError):
+        return False
 
-    Each step's ``gripper_world`` is used when present; otherwise the gripper path is the
-    running sum of ``gripper_delta`` from ``start.gripper_world`` (or ``start_gripper_world``).
-    Raises :class:`PlanFormatError` naming the offending key.
+
+def plan_frames(plan: Plan | dict[str, Any],
+                start_gripper_world: np.ndarray | None = None) -> PlanFrames:
+    """The states of a plan as arrays. A dict is read with the one plan reader
+    (:func:`rrt_inhand.formats.plan.plan_from_dict`, :class:`PlanFormatError` naming the key).
+
+    A plan that does not say where it is in the world (no ``start.gripper_world`` and no
+    per-step ``gripper_world``) is placed with its start at ``start_gripper_world`` (m).
     """
-    if not isinstance(plan, dict):
-        raise PlanFormatError(f"plan: got {type(plan).__name__}, expected a dict")
-    if plan.get("format", "rrt-inhand-plan") != "rrt-inhand-plan":
-        raise PlanFormatError(f"format: got {plan.get('format')!r}, expected 'rrt-inhand-plan'")
-    segments = plan.get("segments")
-    if not isinstance(segments, list) or not segments:
-        raise PlanFormatError("segments: expected a non-empty list")
-    final = plan.get("final")
-    if not isinstance(final, dict):
-        raise PlanFormatError("final: expected a dict with angle and grasp")
-    start = plan.get("start") if isinstance(plan.get("start"), dict) else {}
-    angles, grasps, grip, cones, deltas, seg, modes = [], [], [], [], [], [], []
-    for si, s in enumerate(segments):
-        if not isinstance(s, dict) or not isinstance(s.get("steps"), list):
-            raise PlanFormatError(f"segments.{si}: expected a dict with a 'steps' list")
-        mode = s.get("mode", {})
-        if not isinstance(mode, dict):
-            raise PlanFormatError(f"segments.{si}.mode: expected a dict")
-        modes.append(mode)
-        for ki, st in enumerate(s["steps"]):
-            key = f"segments.{si}.steps.{ki}"
-            if not isinstance(st, dict):
-                raise PlanFormatError(f"{key}: expected a dict")
-            angles.append(_num(st.get("angle"), f"{key}.angle"))
-            grasps.append(_vec(st.get("grasp"), f"{key}.grasp"))
-            cones.append(_vec(st.get("cone"), f"{key}.cone"))
-            deltas.append(_vec(st.get("gripper_delta"), f"{key}.gripper_delta"))
-            grip.append(None if "gripper_world" not in st
-                        else _vec(st["gripper_world"], f"{key}.gripper_world"))
-            seg.append(si)
-    if not angles:
-        raise PlanFormatError("segments: the plan has no steps")
-    angles.append(_num(final.get("angle"), "final.angle"))
-    grasps.append(_vec(final.get("grasp"), "final.grasp"))
-    grip.append(None if "gripper_world" not in final
-                else _vec(final["gripper_world"], "final.gripper_world"))
-    if any(g is None for g in grip):
-        if "gripper_world" in start:
-            g0 = _vec(start["gripper_world"], "start.gripper_world")
-        elif grip[0] is not None:
-            g0 = grip[0]
-        elif start_gripper_world is not None:
-            g0 = np.asarray(start_gripper_world, dtype=float)
-        else:
+    shift = np.zeros(2)
+    if isinstance(plan, dict):
+        places = _places_itself(plan)
+        if not places and start_gripper_world is None:
             raise PlanFormatError("start.gripper_world: missing, and the steps have no "
                                   "gripper_world (needed to place the plan in the world)")
-        path = g0 + np.vstack([np.zeros(2), np.cumsum(np.array(deltas), axis=0)])
-        grip = [path[i] if g is None else g for i, g in enumerate(grip)]
-    return PlanFrames(angles=np.array(angles), grasps=np.array(grasps),
-                      gripper_world=np.array(grip), cones=np.array(cones),
-                      deltas=np.array(deltas), segment=np.array(seg, dtype=int),
-                      modes=tuple(modes), robust=bool(plan.get("robust", True)))
+        plan = plan_from_dict(plan)
+        if not places:
+            shift = np.asarray(start_gripper_world, dtype=float) - np.asarray(
+                plan.start.gripper_world)
+    steps = plan.steps
+    seg = [i for i, sg in enumerate(plan.segments) for _ in sg.steps]
+    f = plan.final
+    return PlanFrames(
+        angles=np.array([s.angle for s in steps] + [f.angle]),
+        grasps=np.array([s.grasp for s in steps] + [f.grasp]),
+        gripper_world=np.array([s.gripper_world for s in steps] + [f.gripper_world]) + shift,
+        cones=np.array([s.cone for s in steps]), deltas=np.array([s.gripper_delta for s in steps]),
+        segment=np.array(seg, dtype=int), modes=tuple(sg.mode.to_dict() for sg in plan.segments),
+        robust=plan.robust)
 
 
-def plan_start_gripper(geom: ScenarioGeometry, plan: dict[str, Any]) -> np.ndarray:
-    """World gripper position (m) at a plan's start when the plan does not give it.
-
-    From the scenario's display pose (``ScenarioGeometry.start_pose``) at the first step's
-    angle, and the first step's grasp. Raises :class:`PlanFormatError` without a first step.
-    """
-    try:
-        first = plan["segments"][0]["steps"][0]
-        angle = _num(first["angle"], "segments.0.steps.0.angle")
-        grasp = _vec(first["grasp"], "segments.0.steps.0.grasp")
-    except (KeyError, IndexError, TypeError):
-        raise PlanFormatError("segments.0.steps.0: expected a first step with angle and grasp") \
-            from None
-    phi, p = replace(geom, start_angle=angle, grasp_obj=grasp).start_pose()
+def plan_start_gripper(geom: ScenarioGeometry, plan: Plan) -> np.ndarray:
+    """World gripper position (m) at a plan's start when the plan does not give it: from the
+    scenario's display pose (``ScenarioGeometry.start_pose``) at the first step's angle, and
+    the first step's grasp."""
+    first = plan.steps[0]
+    grasp = np.asarray(first.grasp, dtype=float)
+    phi, p = replace(geom, start_angle=first.angle, grasp_obj=grasp).start_pose()
     return p + rot2(phi) @ grasp
+
+
+def placed_plan_frames(geom: ScenarioGeometry, plan: Plan | dict[str, Any]) -> PlanFrames:
+    """:func:`plan_frames`, with a plan dict that does not say where it is in the world placed
+    at the scenario's display pose (:func:`plan_start_gripper`)."""
+    if isinstance(plan, Plan) or _places_itself(plan):
+        return plan_frames(plan)
+    value = plan_from_dict(plan)
+    frames = plan_frames(value)
+    shift = plan_start_gripper(geom, value) - frames.gripper_world[0]
+    return replace(frames, gripper_world=frames.gripper_world + shift)
 
 
 def _visibility_keys(active: np.ndarray, times: np.ndarray) -> list[tuple[float, bool]]:
