@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from rrt_inhand.errors import NoPlanFound
-from rrt_inhand.planning.ompl_backend import (
+from rrt_inhand.planning.ompl import (
     PLANNERS,
     GoalSpec,
     KinoProblem,
@@ -307,7 +307,7 @@ def test_plan_frees_ompl_objects_and_import_leaves_stderr_alone():
     code = textwrap.dedent(f"""
         import atexit, runpy, sys
         atexit.register(lambda: print("user exit message", file=sys.stderr))
-        from rrt_inhand.planning import ompl_backend
+        from rrt_inhand.planning import ompl
         mod = runpy.run_path({str(Path(__file__))!r})
         mod["fingerprint"](1)
     """)

@@ -6,7 +6,7 @@ single sliding contact) and the ``along`` coordinate of each corner contact (m).
 planning cone (robust by default, nominal with ``--naive``) is non-empty, the grasp centre is
 on the object (and inside ``task.grasp_region``) and no vertex penetrates a surface except the
 mode's contacts. Controls are ``u`` in ``[0, 1]`` mapped into the cone at every increment's own
-start state (see :mod:`rrt_inhand.planning.ompl_backend`), biased towards the cone's least-slip edge so
+start state (see :mod:`rrt_inhand.planning.ompl`), biased towards the cone's least-slip edge so
 in-hand slip stays small.
 """
 
@@ -25,7 +25,7 @@ from rrt_inhand.errors import NoPlanFound
 from rrt_inhand.formats.modegraph import ModeGraph
 from rrt_inhand.formats.plan import Plan
 from rrt_inhand.formats.tree import SearchTree
-from rrt_inhand.planning import ompl_backend as ob
+from rrt_inhand.planning import ompl as ob
 from rrt_inhand.planning.greedy import GreedyPlanner
 from rrt_inhand.planning.multimode import MultiModePlanner
 from rrt_inhand.planning.problem import PlanningProblem
