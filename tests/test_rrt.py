@@ -68,7 +68,7 @@ def test_slip_at_most_twice_the_robust_greedy_plan(plans, name):
 
 def test_tree_is_consistent(plans):
     problem, res = plans["s2-two-point"]
-    tree, plan = res.tree, res.plan
+    tree, plan = res.tree, res.search_plan  # the tree holds the search's path
     assert tree.vertices.shape[1] == 3 and len(tree.edges) == len(tree.edge_paths)
     # the solution runs from the start vertex to the goal along tree edges
     sol = tree.solution

@@ -148,14 +148,25 @@ def check_distinct(outputs: Iterable[Path | None], inputs: Iterable[str | Path |
 
 def progress(label: str) -> Callable[..., None]:
     """A stderr progress callback ``cb(i, n, detail="")``: redrawn in place on a terminal,
-    about ten lines otherwise."""
+    about ten lines otherwise. ``n <= 0`` means no known total (a search bounded by time):
+    ``label: i  detail``, at most one line a second off a terminal; ``i == n > 0`` is the end."""
+    import time
+
     tty = sys.stderr.isatty()
-    last = [-1]
+    last = [-1, -math.inf]
 
     def cb(i: int, n: int, detail: str = "") -> None:
-        text = f"{label}: {i}/{n}" + (f"  {detail}" if detail else "")
+        done = 0 < n <= i
+        text = f"{label}: {i}/{n}" if n > 0 else f"{label}: {i}"
+        text += f"  {detail}" if detail else ""
         if tty:
-            print(f"\r\033[K{text}", end="" if i < n else "\n", file=sys.stderr, flush=True)
+            print(f"\r\033[K{text}", end="\n" if done else "", file=sys.stderr, flush=True)
+            return
+        if n <= 0:
+            now = time.monotonic()
+            if now - last[1] >= 1.0:
+                last[1] = now
+                print(text, file=sys.stderr, flush=True)
             return
         step = max(1, n // 10)
         if i == n or i // step != last[0]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 
@@ -17,6 +18,8 @@ from rrt_inhand.cli._args import (
     progress,
     seed,
 )
+
+MAX_MARGIN_DEG = 45.0
 
 
 def register(sub) -> None:
@@ -39,25 +42,41 @@ def register(sub) -> None:
                    default=None, help="seconds (default 10, 60 with --robust-method box)")
     s.add_argument("--iterations", type=integer(1, MAX_ITERATIONS), default=None,
                    help="iteration limit")
+    s.add_argument("--margin-deg", type=_margin_deg, default=None,
+                   help="keep every direction this far inside both edges of its cone (deg, "
+                   "in [0, 45); default 0.25 for the OMPL planners, 0 for greedy and multimode)")
     s.set_defaults(func=run)
+
+
+_margin_range = bounded(-math.inf, math.inf)
+
+
+def _margin_deg(text: str) -> float:
+    """``--margin-deg``: a finite number in [0, 45)."""
+    v = _margin_range(text)
+    if not 0.0 <= v < MAX_MARGIN_DEG:
+        raise argparse.ArgumentTypeError(f"{text} is outside [0, {MAX_MARGIN_DEG:g}) deg")
+    return v
 
 
 def _make_planner(args):
     from rrt_inhand.planning.greedy import GreedyPlanner
 
+    inset = math.radians(args.margin_deg) if args.margin_deg is not None else None
     if args.planner == "greedy":
-        return GreedyPlanner()
+        return GreedyPlanner(edge_inset=inset or 0.0)
     if args.planner == "multimode":
         from rrt_inhand.planning.multimode import MultiModePlanner
 
-        return MultiModePlanner()
-    from rrt_inhand.planning.rrt import RRTPlanner
+        return MultiModePlanner(edge_inset=inset or 0.0)
+    from rrt_inhand.planning.rrt import DEFAULT_MARGIN, RRTPlanner
 
     # box cones cost ~17 ms a query on S1 (vertex cones ~0.05 ms): give the search more time
     limit = args.time_limit if args.time_limit is not None else (
         60.0 if args.robust_method == "box" else 10.0)
     return RRTPlanner(algorithm=args.planner, seed=args.seed, time_limit=limit,
-                      max_iterations=args.iterations)
+                      max_iterations=args.iterations,
+                      margin=DEFAULT_MARGIN if inset is None else inset)
 
 
 def run(args) -> int:

@@ -1,13 +1,18 @@
-"""Kinodynamic RRT (and KPIECE1, EST) in OMPL with the robust motion cone as the oracle.
+"""Kinodynamic RRT (and KPIECE1, EST) in OMPL with the robust motion cone as the oracle, then
+anytime local improvement of the solution under the same oracle.
 
-The state is ``x = (phi, gx, gy, ox, oy, along_1, ...)``: object angle (rad), grasp centre in
-the object frame (m), the object frame's world origin (m; fixed by the contacts except for a
-single sliding contact) and the ``along`` coordinate of each corner contact (m). Validity: the
-planning cone (robust by default, nominal with ``--naive``) is non-empty, the grasp centre is
-on the object (and inside ``task.grasp_region``) and no vertex penetrates a surface except the
-mode's contacts. Controls are ``u`` in ``[0, 1]`` mapped into the cone at every increment's own
-start state (see :mod:`rrt_inhand.planning.ompl`), biased towards the cone's least-slip edge so
-in-hand slip stays small.
+The state vector and the callables are :mod:`rrt_inhand.planning.kino`'s. Validity: the
+planning cone (robust by default, nominal with ``--naive``) is at least ``2 margin`` wide, the
+grasp centre is on the object (and inside ``task.grasp_region``) and no vertex penetrates a
+surface except the mode's contacts. Controls are ``u`` in ``[0, 1]`` mapped into
+``[lo + margin, hi - margin]`` of the cone at every increment's own start state (see
+:mod:`rrt_inhand.planning.ompl`), biased towards the cone's least-slip edge.
+
+The first solution is then improved (:mod:`rrt_inhand.planning.ompl.improve`): directions are
+pulled towards the least-slip direction inside the margin cone and re-propagated, a change kept
+when the whole plan stays valid and reaches the goal with less in-hand slip, until convergence
+or the time limit. Without a goal grasp this converges to the greedy least-slip plan with the
+margin (1.04x the greedy plan's slip on S1 and S2 at 0.25 deg).
 """
 
 from __future__ import annotations
@@ -18,47 +23,26 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from contact_modes import ContactMode, CornerContact, ModeError, Scenario, VertexContact
-from contact_modes.guards import step_to_guard
-from contact_modes.kinematics import State, Step, arc_solver, step
+from contact_modes.kinematics import Step
 from rrt_inhand.errors import NoPlanFound
 from rrt_inhand.formats.modegraph import ModeGraph
 from rrt_inhand.formats.plan import Plan
 from rrt_inhand.formats.tree import SearchTree
 from rrt_inhand.planning import ompl as ob
 from rrt_inhand.planning.greedy import GreedyPlanner
+from rrt_inhand.planning.kino import KinoModel, is_multimode, state_to_x, x_to_state
 from rrt_inhand.planning.multimode import MultiModePlanner
+from rrt_inhand.planning.ompl.improve import ImproveOptions, improve
 from rrt_inhand.planning.problem import PlanningProblem
 
-# ------------------------------------------------------------------------------------------
-# state <-> vector
-# ------------------------------------------------------------------------------------------
+__all__ = ["DEFAULT_MARGIN", "RRTPlanner", "RRTResult", "state_to_x", "x_to_state"]
 
-def state_to_x(s: State, scn: Scenario, mode_index: int = 0, slip: float = 0.0) -> np.ndarray:
-    """The planner's vector: angle, grasp, origin, one ``along`` slot per scenario corner (0
-    when that corner is not in contact), the mode's index in the planner's mode list, and the
-    in-hand slip accumulated so far (m)."""
-    alongs = [0.0] * len(scn.corners)
-    names = [c.name for c in scn.corners]
-    for c in s.mode.contacts:
-        if isinstance(c, CornerContact):
-            alongs[names.index(c.corner)] = c.along
-    return np.array([s.angle, s.grasp[0], s.grasp[1], s.origin[0], s.origin[1], *alongs,
-                     float(mode_index), slip])
+DEFAULT_MARGIN = math.radians(0.25)
+"""Default distance (rad) of every direction to both edges of its planning cone."""
+MAX_MARGIN = math.radians(45.0)
 
 
-def x_to_state(x: np.ndarray, scn: Scenario, modes: list[ContactMode]) -> State:
-    """Inverse of :func:`state_to_x` (``modes`` is the planner's mode list)."""
-    mode = modes[int(x[-2])]
-    names = [c.name for c in scn.corners]
-    contacts = tuple(CornerContact(c.corner, c.face, float(x[5 + names.index(c.corner)]), c.slide)
-                     if isinstance(c, CornerContact) else c for c in mode.contacts)
-    return State(float(x[0]), (float(x[1]), float(x[2])), (float(x[3]), float(x[4])),
-                 ContactMode(mode.rotation, contacts))
-
-
-def _search_tree(tree: ob.Tree, modes: list[ContactMode], solution_states: np.ndarray
-                 ) -> SearchTree:
+def _search_tree(tree: ob.Tree, modes, solution_states: np.ndarray) -> SearchTree:
     paths = []
     for e in range(len(tree.edges)):
         xs = tree.edge_states(e)
@@ -75,222 +59,150 @@ def _search_tree(tree: ob.Tree, modes: list[ContactMode], solution_states: np.nd
                       edge_controls=np.column_stack([tree.edge_u, tree.edge_increments]))
 
 
-# ------------------------------------------------------------------------------------------
-# the planner
-# ------------------------------------------------------------------------------------------
-
 @dataclass(frozen=True)
 class RRTResult:
-    """The plan, the search tree and the contact-mode graph of the transitions the search took."""
+    """The plan, the search tree (its ``solution``: the search's path, before improvement),
+    the contact-mode graph of the transitions the search took, and the search's own solution
+    as a plan (``search_plan``; the same as ``plan`` without improvement)."""
 
     plan: Plan
     tree: SearchTree
     graph: ModeGraph
+    search_plan: Plan | None = None
+
+
+class _Progress:
+    """Adapts search and improvement reports to the CLI's ``cb(i, n, detail)``: ``i`` the
+    iterations so far, ``n`` the iteration cap (0 when only the time limit bounds the search),
+    ``detail`` states explored, best slip so far and time left."""
+
+    def __init__(self, cb) -> None:
+        self.cb = cb
+        self.iterations = 0
+        self.cap = 0
+
+    def search(self, p: ob.SearchProgress) -> None:
+        self.iterations, self.cap = p.iterations, p.max_iterations or 0
+        best = "none yet" if p.best_slip is None else f"{p.best_slip * 1e3:.3f} mm"
+        self.cb(p.iterations, self.cap, f"iterations; {p.states} states explored, best slip "
+                f"{best}, {p.time_left:.1f} s left")
+
+    def improving(self, rollouts: int, slip: float, left: float) -> None:
+        self.cb(self.iterations, self.cap, f"iterations; improving: {rollouts} rollouts, best "
+                f"slip {slip * 1e3:.3f} mm, {max(left, 0.0):.1f} s left")
+
+    def done(self, plan: Plan) -> None:
+        n = max(self.iterations, 1)
+        self.cb(n, n, f"done: slip {plan.total_slip() * 1e3:.3f} mm, least margin "
+                f"{math.degrees(plan.least_margin()):.3f} deg")
 
 
 @dataclass(frozen=True)
 class RRTPlanner:
-    """OMPL kinodynamic planner over (angle, grasp) with the cone oracle.
+    """OMPL kinodynamic planner over (angle, grasp) with the cone oracle, then local
+    improvement.
 
     ``algorithm``: ``rrt`` (default), ``kpiece`` or ``est``; ``seed``: same seed, same plan;
-    ``time_limit`` (s) and ``max_iterations`` bound the search; ``slip_weight`` in [0, 1] mixes
-    each sampled direction towards the cone's least-slip edge; ``margin_fraction`` keeps
-    directions that fraction of the cone's width (at most ``margin_cap`` rad) away from its
-    edges; ``solutions``: stop after
-    this many solutions and keep the one with the largest least margin (default 2, 1 for
-    multi-mode searches, whose propagations cost more). In-hand slip is
-    bounded by a budget (a state coordinate accumulates it): ``slip_factor`` (2) times the
-    robust greedy plan's slip on the same task, or ``slip_budget`` (m) if given.
+    ``time_limit`` (s, search and improvement together) and ``max_iterations`` bound the
+    search; ``margin`` (rad, in [0, 45 deg)) keeps every direction that far inside both edges
+    of its cone (states whose cone is narrower than ``2 margin`` are invalid);
+    ``slip_weight`` in [0, 1] mixes each sampled direction towards the cone's least-slip
+    edge (``slip_power`` crowds samples there); ``solutions``: stop the search after this many
+    and improve the one with the largest least margin (default 1); ``improve``: run the
+    improvement. In-hand slip is bounded by a budget (a state coordinate accumulates it):
+    ``slip_factor`` (2) times the robust greedy plan's slip on the same task, or
+    ``slip_budget`` (m) if given.
     """
 
     algorithm: str = "rrt"
     seed: int = 0
     time_limit: float = 10.0
     max_iterations: int | None = None
+    margin: float = DEFAULT_MARGIN
     slip_weight: float = 0.85
     slip_power: float = 8.0
-    margin_fraction: float = 0.1
-    margin_cap: float = math.radians(0.25)
     solutions: int | None = None
     max_increments: int = 10
     goal_bias: float = 0.2
     slip_factor: float = 2.0
     slip_budget: float | None = None
+    improve: bool = True
+    improve_options: ImproveOptions = ImproveOptions()
     name: str = "rrt"
 
-    def solve(self, problem: PlanningProblem, progress=None) -> RRTResult:  # noqa: C901 - to split
-        scn = problem.scenario
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.margin) and 0.0 <= self.margin < MAX_MARGIN):
+            raise ValueError(f"margin must be in [0, 45 deg) (rad), got {self.margin!r}")
+        if not (math.isfinite(self.time_limit) and self.time_limit > 0):
+            raise ValueError(f"time_limit must be > 0 s, got {self.time_limit!r}")
+
+    # -- the steps of a solve --------------------------------------------------------------------
+    def solve(self, problem: PlanningProblem, progress=None) -> RRTResult:
         start = problem.start_state()
-        t = scn.task
         if problem.direction != start.mode.omega:
             raise NoPlanFound(f"the mode rotates {start.mode.rotation}, the goal lies the "
                               "other way", start.angle)
-        # multi-mode when the task names another end mode or the environment has features the
-        # start mode does not touch: the propagator then stops steps at guards and switches to
-        # the best feasible mode there (a made contact is kept, the goal mode preferred)
-        touched = {c.surface if isinstance(c, VertexContact) else c.corner
-                   for c in start.mode.contacts}
-        multi = ((t.goal_contacts is not None and t.goal_contacts.key != start.mode.key)
-                 or len(scn.surfaces) + len(scn.corners) > len(touched))
-        mm = MultiModePlanner()
-        modes: list[ContactMode] = [start.mode]
-        index = {start.mode.key: 0}
-        graph = ModeGraph(name=scn.name)
-        graph.add_mode(start.mode)
-        # a zero budget (a task the greedy plan does without slip) would collapse the bounds
-        budget = max(self._slip_budget(problem, mm if multi else None), 1e-4)
-        x0 = state_to_x(start, scn, 0, 0.0)
-        n = len(x0)
-        verts = scn.object.vertices_array
-        lo_phi, hi_phi = sorted((t.start_angle, t.goal_angle))
-        pad = math.radians(1.0)
-        nc = len(scn.corners)
-        lower = np.array([lo_phi - pad, verts[:, 0].min(), verts[:, 1].min(), -5.0, -5.0]
-                         + [0.0] * nc + [0.0, 0.0])
-        longest = max(scn.object.face(k)[2] for k in range(len(verts)))
-        upper = np.array([hi_phi + pad, verts[:, 0].max(), verts[:, 1].max(), 5.0, 5.0]
-                         + [longest] * nc + [64.0, budget])
-        size = float(np.max(np.ptp(verts, axis=0)))
-        # metric weights: angle and grasp matter, the origin, alongs and mode index hardly
-        scale = np.array([max(hi_phi - lo_phi, pad), 0.05 * size, 0.05 * size, 10.0, 10.0]
-                         + [1.0] * nc + [1e3, 10.0])
-        m_frac, m_cap = self.margin_fraction, self.margin_cap
-        goal_angle = t.goal_angle
-        goal_key = None if t.goal_contacts is None else t.goal_contacts.key
-
-        def to_state(x) -> State:
-            return x_to_state(x, scn, modes)
-
-        def known(x) -> bool:
-            # planners that sample states (EST, KPIECE1) also ask about random mode indices
-            k = float(x[-2])
-            return k == int(k) and 0 <= k < len(modes)
-
-        def mode_index(m: ContactMode) -> int:
-            if m.key not in index:
-                index[m.key] = len(modes)
-                modes.append(m)
-            return index[m.key]
-
-        def planning_cone(state: State):
-            if multi:
-                return mm.cone(problem, state).cone
-            return problem.cone(state.angle, state.grasp, state.mode)
-
-        memo: dict = {}
-
-        def cone(x):
-            key = tuple(x.tolist()[:5] + [float(x[-2])])
-            if key in memo:
-                return memo[key]
-            if not known(x):
-                return None
-            c = planning_cone(to_state(x))
-            if c is None:
-                # motions end on the goal angle and never leave it: no cone needed there
-                out = (0.0, 0.0) if key[0] == goal_angle else None
-            else:
-                m = min(m_frac * c.width, m_cap)
-                out = (c.lo + m, c.hi - m)
-            if len(memo) > 4096:
-                memo.clear()
-            memo[key] = out
-            return out
-
-        def switch(state: State, guard) -> State:
-            for m, _ in mm._candidates(problem, state, guard):
-                new = mm._enter(problem, state, m)
-                graph.add_transition(state.mode, new.mode, new,
-                                     reason=None if guard is None else guard.reason)
-                return new
-            return state
-
-        def step_fn(x, theta, h):
-            s0 = to_state(x)
-            try:
-                if multi:
-                    stp, guard = step_to_guard(scn, s0, theta, h, problem.integrator)
-                else:
-                    stp, guard = step(scn, s0, theta, h, problem.integrator), None
-            except ModeError:
-                return np.full(n, math.nan), np.zeros(2)
-            end = stp.end
-            if multi and (guard is not None or planning_cone(end) is None):
-                end = switch(end, guard)
-            return (state_to_x(end, scn, mode_index(end.mode), float(x[-1]) + stp.slip),
-                    stp.gripper_delta)
-
-        def valid(x):
-            if not known(x):
-                return False
-            s_ = to_state(x)
-            if goal_key is not None and float(x[0]) == goal_angle and s_.mode.key != goal_key:
-                return False  # the task asks to end in another mode
-            return problem.invalid_reason(s_) is None
-
-        goal_grasp = None if t.goal_grasp is None else np.array(t.goal_grasp)
-
-        def preferred(x):
-            # without a goal grasp: the cone edge of least in-hand slip (the greedy planner's
-            # side, MECHANICS 8); with one: the direction whose slip heads for the goal grasp
-            c = cone(x)
-            if c is None:
-                return 0.0
-            sol = arc_solver(scn, float(x[0]), float(x[1]), float(x[2]), to_state(x).mode)
-            if goal_grasp is None:
-                cands = c
-            else:
-                cands = [c[0] + f * (c[1] - c[0]) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
-                R = np.array([[math.cos(x[0]), -math.sin(x[0])], [math.sin(x[0]), math.cos(x[0])]])
-                need = (goal_grasp - x[1:3]) / max(abs(goal_angle - float(x[0])), 1e-3)
-            best, best_cost = c[0], math.inf
-            for th in cands:
-                try:
-                    dec = sol.decompose(th)
-                except ModeError:
-                    continue
-                if goal_grasp is None:
-                    cost = dec.slip
-                else:
-                    cost = float(np.hypot(*(-(R.T @ dec.v_h[:2]) - need)))
-                if cost < best_cost:
-                    best, best_cost = th, cost
-            return best
-
-        goal = ob.GoalSpec(t.goal_angle, 1e-9, t.goal_grasp, t.goal_grasp_tolerance)
-        kp = ob.KinoProblem(x0, lower, upper, cone, step_fn, goal, valid, preferred, scale)
-        weight = self.slip_weight if t.goal_grasp is None else 0.5 * self.slip_weight
-        opts = ob.PlannerOptions(planner=self.algorithm, seed=self.seed,
-                                 max_step=problem.step, max_increments=self.max_increments,
-                                 time_limit=self.time_limit, max_iterations=self.max_iterations,
-                                 preferred_weight=weight, preferred_power=self.slip_power,
-                                 solutions=self.solutions or (1 if multi else 2),
-                                 goal_bias=self.goal_bias)
-        if progress is not None:
-            progress(0, 1)
         t0 = time.perf_counter()
-        res = ob.plan(kp, opts)
-        elapsed = time.perf_counter() - t0
-        traj = res.trajectory
+        deadline = t0 + self.time_limit
+        multi = is_multimode(problem)
+        budget = max(self._slip_budget(problem, MultiModePlanner() if multi else None), 1e-4)
+        model = KinoModel(problem, multi, budget, self.margin)
+        t = problem.scenario.task
+        kp = model.kino_problem(ob.GoalSpec(t.goal_angle, 1e-9, t.goal_grasp,
+                                            t.goal_grasp_tolerance))
+        opts = self._options(problem, deadline - time.perf_counter())
+        report = None if progress is None else _Progress(progress)
+        res = ob.plan(kp, opts, None if report is None else report.search)
+        traj, imp = res.trajectory, None
+        if self.improve:
+            model.recording = False  # rollouts explore, they are not the search's transitions
+            imp = improve(kp, opts, traj, model.least_slip, deadline, self.improve_options,
+                          None if report is None else report.improving)
+            traj = imp.trajectory
+        plan = self._plan(problem, model, traj, res.stats, budget, imp,
+                          time.perf_counter() - t0)
+        search_plan = plan if imp is None else self._plan(problem, model, res.trajectory,
+                                                           res.stats, budget, None, 0.0)
+        if multi:
+            _record_plan_transitions(model.graph, plan)
+        # control-boundary states of the search's solution, to mark its vertices in the tree
+        raw = res.trajectory
+        bounds = np.cumsum(np.concatenate(([0], raw.controls_increments))).astype(int)
+        tree = _search_tree(res.tree, model.modes, raw.states[bounds])
+        if report is not None:
+            report.done(plan)
+        return RRTResult(plan, tree, model.graph, search_plan)
+
+    def _options(self, problem: PlanningProblem, time_left: float) -> ob.PlannerOptions:
+        goal_grasp = problem.scenario.task.goal_grasp is not None
+        weight = 0.5 * self.slip_weight if goal_grasp else self.slip_weight
+        return ob.PlannerOptions(planner=self.algorithm, seed=self.seed,
+                                 max_step=problem.step, max_increments=self.max_increments,
+                                 time_limit=max(time_left, 1e-3),
+                                 max_iterations=self.max_iterations,
+                                 preferred_weight=weight, preferred_power=self.slip_power,
+                                 solutions=self.solutions or 1, goal_bias=self.goal_bias)
+
+    def _plan(self, problem: PlanningProblem, model: KinoModel, traj: ob.Trajectory,
+              stats: ob.PlanStats, budget: float, imp, elapsed: float) -> Plan:
         steps = []
         for k in range(traj.steps):
-            s0, s1 = to_state(traj.states[k]), to_state(traj.states[k + 1])
+            s0, s1 = model.to_state(traj.states[k]), model.to_state(traj.states[k + 1])
             slip = float(np.hypot(s1.grasp[0] - s0.grasp[0], s1.grasp[1] - s0.grasp[1]))
             steps.append((Step(s0, float(traj.theta[k]), np.array(traj.gripper_delta[k]), slip,
-                               s1), planning_cone(s0)))
-        plan = Plan.from_steps(scn, bool(problem.robust), steps, {
-            "planner": self.algorithm, "seed": self.seed, "planning_time_s": elapsed,
-            "slip_budget_m": budget,
-            "iterations": res.stats.iterations, "tree_vertices": res.stats.tree_vertices,
-            "solutions_found": res.stats.solutions_found})
-        # control-boundary states of the solution, to mark its vertices in the tree
-        bounds = np.cumsum(np.concatenate(([0], traj.controls_increments))).astype(int)
-        tree = _search_tree(res.tree, modes, traj.states[bounds])
-        if progress is not None:
-            progress(1, 1)
-        if multi:
+                               s1), model.planning_cone(s0)))
+        info = {"planner": self.algorithm, "seed": self.seed, "planning_time_s": elapsed,
+                "slip_budget_m": budget,
+                "margin_deg": math.degrees(self.margin),
+                "iterations": stats.iterations, "tree_vertices": stats.tree_vertices,
+                "solutions_found": stats.solutions_found, "search_slip_m": stats.total_slip}
+        if imp is not None:
+            info.update({"improve_rollouts": imp.rollouts, "improve_accepted": imp.accepted,
+                         "improve_converged": imp.converged})
+        plan = Plan.from_steps(problem.scenario, bool(problem.robust), steps, info)
+        if model.multi:
             plan.stats["modes"] = [seg.mode.label() for seg in plan.segments]
-        return RRTResult(plan, tree, graph)
+        return plan
 
     def _slip_budget(self, problem: PlanningProblem, multimode=None) -> float:
         """In-hand slip the plan may use (m): ``slip_factor`` times the robust greedy plan's
@@ -311,3 +223,11 @@ class RRTPlanner:
 
     def with_seed(self, seed: int) -> RRTPlanner:
         return replace(self, seed=seed)
+
+
+def _record_plan_transitions(graph: ModeGraph, plan: Plan) -> None:
+    """Add the plan's own mode changes to the graph when the search never took them."""
+    segs = plan.segments
+    for a, b in zip(segs[:-1], segs[1:], strict=False):
+        if not graph.graph.has_edge(a.mode.key, b.mode.key):
+            graph.add_transition(a.mode, b.mode, None, reason="improved plan")
