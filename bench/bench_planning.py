@@ -1,24 +1,116 @@
-"""Benchmark: planner success rate and planning time over seeds, printed as a table.
+"""Benchmark: planner success, time, slip against the robust greedy plan and least margin over
+seeds, and the command line's cold and warm start, printed as tables.
 
-Run: ``python bench/bench_planning.py [--seeds 20] [--time-limit 10] [--planner rrt]``.
-Targets: S1 and S2 robust 100 %, median <= 1 s; the goal-grasp variant >= 95 %, median <= 5 s
-(issue 3); M1 and m2 (multi-mode) >= 95 %, median <= 5 s (issue 4). Time is wall-clock per solve,
-including the greedy reference that sets the slip
-budget.
+Run: ``python bench/bench_planning.py [--seeds 20] [--time-limit 10] [--planner rrt]
+[--margin-deg 0.25] [--cold-runs 3] [scenarios...]``.
+Targets (issue 14): S1 and S2 slip / greedy <= 1.1 with least margin >= 0.2 deg on every seed;
+s2-goal-grasp >= 95 % success, median <= 1 s; a first ``plan`` after install (cold numba cache)
+<= 2.5x a warm one end to end. Time is wall-clock per solve, including the greedy reference that
+sets the slip budget and the improvement; a machine shared with other jobs makes it noisy.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
-from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
-from rrt_inhand.planning.multimode import MultiModePlanner
-from rrt_inhand.planning.rrt import RRTPlanner
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # benchmark this checkout, not an installed copy
+
+from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario  # noqa: E402
+from rrt_inhand.planning.multimode import MultiModePlanner  # noqa: E402
+from rrt_inhand.planning.rrt import RRTPlanner  # noqa: E402
 
 SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp", "m1-pivot-then-lean",
              "m2-edge-pivot-onto-table")
+
+
+def _greedy_slip(problem: PlanningProblem) -> float:
+    try:
+        return GreedyPlanner().solve(problem).total_slip()
+    except NoPlanFound:  # multi-mode tasks: the greedy multi-mode planner is the reference
+        return MultiModePlanner().solve(problem).plan.total_slip()
+
+
+def planning_row(name: str, args) -> str:
+    problem = PlanningProblem(load_scenario(name))
+    greedy = _greedy_slip(problem)
+    times, ratios, margins, ok = [], [], [], 0
+    for seed in range(args.seeds):
+        planner = RRTPlanner(algorithm=args.planner, seed=seed, time_limit=args.time_limit,
+                             margin=math.radians(args.margin_deg))
+        t0 = time.perf_counter()
+        try:
+            res = planner.solve(problem)
+        except NoPlanFound:
+            times.append(time.perf_counter() - t0)
+            continue
+        times.append(time.perf_counter() - t0)
+        ok += 1
+        ratios.append(res.plan.total_slip() / greedy)
+        margins.append(math.degrees(res.plan.least_margin()))
+    nan = float("nan")
+    return (f"| {name:<24} | {ok:>3}/{args.seeds:<3} | {statistics.median(times):>8.2f} | "
+            f"{max(times):>6.2f} | {statistics.median(ratios) if ratios else nan:>12.3f} | "
+            f"{max(ratios) if ratios else nan:>9.3f} | {min(margins) if margins else nan:>10.3f} |")
+
+
+def _cli(env: dict, out: Path) -> float:
+    cmd = [sys.executable, "-m", "rrt_inhand", "plan", "s1-single-pivot", "--out", str(out)]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True, timeout=600)
+    return time.perf_counter() - t0
+
+
+def _wait_for_compiler(cache: Path, timeout: float = 600.0) -> None:
+    """Until the background compiler has stopped writing the cache (no new file for 3 s)."""
+    end = time.monotonic() + timeout
+    last, stable_since = None, time.monotonic()
+    while time.monotonic() < end:
+        files = sorted((p.name, p.stat().st_size) for p in cache.rglob("*.nb*"))
+        if files != last:
+            last, stable_since = files, time.monotonic()
+        elif files and time.monotonic() - stable_since > 3.0:
+            return
+        time.sleep(0.5)
+
+
+def start_rows(runs: int) -> list[str]:
+    """End-to-end ``plan s1-single-pivot`` times (s): cold cache (background compile, the
+    default), cold cache compiling in process (``CONTACT_MODES_JIT=now``, the old way), warm."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "p.json"
+        base = dict(os.environ)
+        cold, cold_now = [], []
+        for i in range(runs):
+            cache = Path(tmp) / f"cache{i}"
+            cold.append(_cli({**base, "NUMBA_CACHE_DIR": str(cache)}, out))
+            _wait_for_compiler(cache)
+            cache_now = Path(tmp) / f"cache-now{i}"
+            cold_now.append(_cli({**base, "NUMBA_CACHE_DIR": str(cache_now),
+                                  "CONTACT_MODES_JIT": "now"}, out))
+        warm_cache = Path(tmp) / "cache0"
+        warm = [_cli({**base, "NUMBA_CACHE_DIR": str(warm_cache)}, out) for _ in range(runs)]
+        help_t = []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "rrt_inhand", "--help"], cwd=ROOT, check=True,
+                           capture_output=True, timeout=60)
+            help_t.append(time.perf_counter() - t0)
+    w = statistics.median(warm)
+    for label, ts in (("cold (background compile)", cold), ("cold, compile in process", cold_now),
+                      ("warm", warm), ("rrt-inhand --help", help_t)):
+        m = statistics.median(ts)
+        rows.append(f"| {label:<26} | {m:>8.2f} | {max(ts):>6.2f} | {m / w:>8.2f} |")
+    return rows
 
 
 def main(argv=None) -> None:
@@ -26,37 +118,24 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--time-limit", type=float, default=10.0)
     ap.add_argument("--planner", default="rrt", choices=("rrt", "kpiece", "est"))
+    ap.add_argument("--margin-deg", type=float, default=0.25)
+    ap.add_argument("--cold-runs", type=int, default=3, help="0 skips the start-up table")
     ap.add_argument("scenarios", nargs="*", default=list(SCENARIOS))
     args = ap.parse_args(argv)
-    print(f"| {'scenario':<18} | {'planner':<7} | {'success':>8} | {'median s':>8} | "
-          f"{'max s':>6} | {'slip / greedy':>13} | {'least margin deg':>16} |")
-    print("|" + "|".join("-" * w for w in (20, 9, 10, 10, 8, 15, 18)) + "|")
+    print(f"{args.planner}, margin {args.margin_deg:g} deg, time limit {args.time_limit:g} s, "
+          f"{args.seeds} seeds; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"| {'scenario':<24} | success | median s | max s | slip/greedy | worst | margin deg |")
+    print("|" + "|".join("-" * w for w in (26, 9, 10, 8, 14, 11, 12)) + "|")
     for name in args.scenarios:
-        scn = load_scenario(name)
-        problem = PlanningProblem(scn)
-        try:
-            greedy = GreedyPlanner().solve(problem).total_slip()
-        except NoPlanFound:  # multi-mode tasks: the greedy multi-mode planner is the reference
-            greedy = MultiModePlanner().solve(problem).plan.total_slip()
-        times, ratios, margins, ok = [], [], [], 0
-        for seed in range(args.seeds):
-            t0 = time.perf_counter()
-            try:
-                res = RRTPlanner(algorithm=args.planner, seed=seed,
-                                 time_limit=args.time_limit).solve(problem)
-            except NoPlanFound:
-                times.append(time.perf_counter() - t0)
-                continue
-            times.append(time.perf_counter() - t0)
-            ok += 1
-            ratios.append(res.plan.total_slip() / greedy)
-            margins.append(res.plan.least_margin() * 57.29577951308232)
-        print(f"| {name:<18} | {args.planner:<7} | {ok:>3}/{args.seeds:<4} | "
-              f"{statistics.median(times):>8.2f} | {max(times):>6.2f} | "
-              f"{(max(ratios) if ratios else float('nan')):>13.2f} | "
-              f"{(statistics.median(margins) if margins else float('nan')):>16.3f} |")
-    print("slip / greedy: the largest ratio of a plan's in-hand slip to the robust greedy plan's;"
-          " least margin: median over plans")
+        print(planning_row(name, args), flush=True)
+    print("slip/greedy: median and worst ratio of a plan's in-hand slip to the robust greedy "
+          "plan's; margin: the least margin (deg) over all plans")
+    if args.cold_runs > 0:
+        print()
+        print(f"| {'plan s1-single-pivot':<26} | median s | max s | x warm |")
+        print("|" + "|".join("-" * w for w in (28, 10, 8, 10)) + "|")
+        for row in start_rows(args.cold_runs):
+            print(row, flush=True)
 
 
 if __name__ == "__main__":

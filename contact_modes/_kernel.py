@@ -479,16 +479,11 @@ def robust_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snor
 
 
 def _maybe_jit():
-    try:
-        import numba
-    except ImportError:  # pure-Python fallback: same results, slower
-        return
-    g = globals()
-    jit = numba.njit(cache=True, fastmath=False)
-    for name in ("_wrap", "_mod2pi", "_trig_roots", "contact_geometry", "loads", "arc_setup",
-                 "direction_ellipse", "_seg_range", "admissible_pieces", "cone_from_loads",
-                 "cone_slide1", "cones_batch", "intersect_batch", "robust_batch"):
-        g[name] = jit(g[name])
+    from ._jit import install  # numba, cached on disk; a cold cache compiles in the background
+
+    install(globals(), ("_wrap", "_mod2pi", "_trig_roots", "contact_geometry", "loads", "arc_setup",
+                        "direction_ellipse", "_seg_range", "admissible_pieces", "cone_from_loads",
+                        "cone_slide1", "cones_batch", "intersect_batch", "robust_batch"))
 
 
 _maybe_jit()

@@ -315,3 +315,48 @@ def test_plan_frees_ompl_objects_and_import_leaves_stderr_alone():
     assert out.returncode == 0, out.stderr
     assert "nanobind" not in out.stderr
     assert "user exit message" in out.stderr
+
+
+def test_improve_lowers_slip_keeps_every_direction_in_its_cone_and_replays():
+    """Improvement under the cone oracle on the drifting toy: pulling every direction to the
+    wedge's centre (least slip) lets the grasp fall out of the band (empty cone), so the
+    search must settle in between; the result is still a solution of the problem."""
+    from rrt_inhand.planning.ompl.improve import improve, relative_positions
+
+    toy = Toy(drift=DRIFT)
+    problem = toy.problem()
+    options = PlannerOptions(seed=1, max_iterations=20000, preferred_weight=0.5)
+    raw = plan(problem, options).trajectory
+    imp = improve(problem, options, raw, toy.preferred, deadline=math.inf)
+    t = imp.trajectory
+    assert imp.slip_before == pytest.approx(raw.total_slip)
+    assert imp.slip_after == pytest.approx(t.total_slip) and t.total_slip < raw.total_slip
+    # lower bound: every increment slips at least 0.004 h (the gy term at the wedge centre)
+    assert t.total_slip >= 0.004 * 30.0 * DEG
+    # the pure least-slip plan is no solution (the target drifts 6 mm, the band is 4.4 mm) ...
+    assert abs(raw.final[1] - toy.target(PHI1)) < HALF_BAND
+    assert imp.accepted >= 1 and imp.converged and imp.rollouts >= 2
+    # ... and the improved one is: goal angle, directions inside the cone, exact replay
+    assert t.final[0] == PHI1 and abs(t.final[1] - toy.target(PHI1)) < HALF_BAND
+    for k in range(t.steps):
+        lo, hi = toy.cone(t.states[k])
+        assert lo <= t.theta[k] <= hi
+    plain = dataclasses.replace(options, preferred_weight=0.0)
+    again = replay(problem, plain, t.controls_u, t.controls_increments)
+    # (to rounding: a piece kept from the search is re-expressed as positions in its cones)
+    np.testing.assert_allclose(again.states, t.states, rtol=0, atol=1e-12)
+    u = relative_positions(t, 0.0)
+    assert u.shape == (t.steps,) and np.all((0.0 <= u) & (u <= 1.0))
+    # deterministic: the same inputs give the same plan
+    assert improve(problem, options, raw, toy.preferred, math.inf).trajectory.states.tobytes() \
+        == t.states.tobytes()
+
+
+def test_search_progress_reports_iterations_states_and_time_left():
+    reports = []
+    plan(Toy(drift=DRIFT).problem(), PlannerOptions(seed=1, max_iterations=20000), reports.append)
+    assert reports and all(r.max_iterations == 20000 for r in reports)
+    assert [r.iterations for r in reports] == sorted(r.iterations for r in reports)
+    last = reports[-1]
+    assert last.solutions == 1 and last.best_slip > 0 and last.states > 30
+    assert 0.0 <= last.time_left <= 10.0

@@ -89,9 +89,7 @@ class MultiModePlanner:
     # -- pieces ---------------------------------------------------------------------------------
     @staticmethod
     def _robust(problem: PlanningProblem):
-        if not problem.robust:
-            return False
-        return problem.robust_method
+        return problem.robust_arg
 
     def cone(self, problem: PlanningProblem, state: State) -> ConeResult:
         """The planning cone of the state's mode (rad), counting the active contacts it breaks,

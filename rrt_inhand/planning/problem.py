@@ -16,6 +16,24 @@ from contact_modes.kinematics import State, initial_state, penetration
 from rrt_inhand.formats.scenario import check_can_hold
 
 MAX_STEP = math.radians(1.0)
+ROBUST_METHODS = ("vertex", "box")
+"""How robust cones may be computed (``contact_modes``: paper eq. 13 at the vertices of the
+uncertainty box, or the conservative box cone)."""
+DEFAULT_ROBUST_METHOD = "vertex"
+"""The robust oracle every planner uses unless told otherwise (one line to switch)."""
+
+
+def robust_cone(scenario: Scenario, angle: float, grasp, mode: ContactMode,
+                method: str = DEFAULT_ROBUST_METHOD) -> Cone | None:
+    """THE robust oracle of the planners (rad): the cone of ``mode`` at ``(angle, grasp)``
+    valid for every scenario in the uncertainty box, by ``method`` (:data:`ROBUST_METHODS`);
+    ``None`` when empty. The multi-mode planners pass ``method`` on to
+    :func:`contact_modes.enumerate.mode_cone` through :attr:`PlanningProblem.robust_arg`."""
+    if method == "box":
+        return box_robust_cone(scenario, angle, grasp, mode).cone
+    if method == "vertex":
+        return vertex_oracle(scenario, mode).intersection(angle, grasp).cone
+    raise ValueError(f"robust method must be one of {ROBUST_METHODS}, not {method!r}")
 
 
 @dataclass(frozen=True)
@@ -30,7 +48,7 @@ class PlanningProblem:
 
     scenario: Scenario
     robust: bool | None = None
-    robust_method: str = "vertex"
+    robust_method: str = DEFAULT_ROBUST_METHOD
     step: float = MAX_STEP
     integrator: str = "rk2"
     penetration_tol: float = 1e-4
@@ -38,8 +56,9 @@ class PlanningProblem:
     def __post_init__(self) -> None:
         if self.robust is None:
             object.__setattr__(self, "robust", self.scenario.is_uncertain)
-        if self.robust_method not in ("vertex", "box"):
-            raise ValueError(f"robust_method must be 'vertex' or 'box', not {self.robust_method!r}")
+        if self.robust_method not in ROBUST_METHODS:
+            raise ValueError(f"robust_method must be one of {ROBUST_METHODS}, not "
+                             f"{self.robust_method!r}")
         if not 0 < self.step <= MAX_STEP + 1e-12:
             raise ValueError("step must be in (0, 1 deg]")
         check_can_hold(self.scenario)  # paper assumption 3 at the task's start
@@ -54,9 +73,13 @@ class PlanningProblem:
         m = self.scenario.mode if mode is None else mode
         if not self.robust:
             return nominal_oracle(self.scenario, m).intersection(angle, grasp).cone
-        if self.robust_method == "box":
-            return box_robust_cone(self.scenario, angle, grasp, m).cone
-        return vertex_oracle(self.scenario, m).intersection(angle, grasp).cone
+        return robust_cone(self.scenario, angle, grasp, m, self.robust_method)
+
+    @property
+    def robust_arg(self) -> bool | str:
+        """The ``robust`` argument of ``contact_modes``' mode functions: ``False`` (nominal)
+        or the robust method."""
+        return self.robust_method if self.robust else False
 
     def start_state(self) -> State:
         return initial_state(self.scenario)

@@ -97,16 +97,16 @@ def _increment(
 def _cone_ok(problem: KinoProblem, options: PlannerOptions, x: np.ndarray):
     """The cone at ``x`` if ``x`` is a valid state (bounds, ``valid``, cone of width at least
     ``2 min_margin``), else ``None``. On the goal angle motions end, so no width is asked for
-    there (a state whose cone is ``None`` gets ``(0, 0)``)."""
+    there."""
     for v, lo, hi in zip(x.tolist(), problem._lower_t, problem._upper_t, strict=True):
         if not lo <= v <= hi:  # also rejects NaN
             return None
     if problem.valid is not None and not problem.valid(x):
         return None
     cone = _interval(problem.cone(x))
-    if float(x[0]) == problem.goal.angle:
-        return (0.0, 0.0) if cone is None else cone
-    if cone is None or cone[1] - cone[0] < 2.0 * options.min_margin:
+    if cone is None:
+        return None
+    if cone[1] - cone[0] < 2.0 * options.min_margin and float(x[0]) != problem.goal.angle:
         return None
     return cone
 

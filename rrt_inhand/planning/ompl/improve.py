@@ -121,7 +121,7 @@ class _Search:
         x = b.states[k0]
         states, thetas, deltas, cones, hs, us = (list(b.states[: k0 + 1]), list(b.theta[:k0]),
                                                   list(b.gripper_delta[:k0]), list(b.cone[:k0]),
-                                                  list(b.rotation[:k0]), list(b.controls_u[:k0]))
+                                                  list(b.rotation[:k0]), list(self.u_ref[:k0]))
         goal = self.problem.goal
         k = k0
         while float(x[0]) != goal.angle:
