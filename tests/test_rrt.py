@@ -141,3 +141,63 @@ def test_cli_same_seed_identical_files_and_exit_3(tmp_path):
     assert not (tmp_path / "x.json").exists()
     show = _run("show", str(tmp_path / "p0.json"))
     assert show.returncode == 0 and "in-hand slip mm" in show.stdout
+
+
+@pytest.mark.parametrize("name", ["s1-single-pivot", "s2-two-point"])
+def test_default_plan_slips_at_most_1p1_greedy_with_margin(name):
+    """Issue 14: the improved robust RRT plan slips <= 1.1x the robust greedy plan (the
+    paper's planner, zero margin) and keeps >= 0.2 deg from every robust cone edge. Reference:
+    the greedy planner pulled 0.25 deg inside the cone (an independent computation of the
+    per-step least-slip plan with that margin), which the improvement converges to."""
+    problem = PlanningProblem(load_scenario(name))
+    greedy = GreedyPlanner().solve(problem).total_slip()
+    inset = GreedyPlanner(edge_inset=math.radians(0.25)).solve(problem).total_slip()
+    for seed in (0, 7):
+        plan = RRTPlanner(seed=seed).solve(problem).plan
+        assert plan.total_slip() <= 1.1 * greedy
+        assert math.degrees(plan.least_margin()) >= 0.2
+        assert plan.total_slip() == pytest.approx(inset, rel=1e-4)
+        assert plan.stats["improve_converged"] is True
+        assert plan.stats["search_slip_m"] >= plan.total_slip()
+        assert plan.final.angle == problem.scenario.task.goal_angle
+
+
+def test_margin_zero_reaches_the_greedy_slip():
+    problem = PlanningProblem(load_scenario("s1-single-pivot"))
+    greedy = GreedyPlanner().solve(problem)
+    plan = RRTPlanner(seed=1, margin=0.0).solve(problem).plan
+    assert plan.total_slip() <= greedy.total_slip() * (1 + 1e-12)
+    assert len(plan.steps) == len(greedy.steps)
+    _check_step_by_step(plan, problem)
+
+
+def test_margin_is_validated():
+    for bad in (-1e-3, math.radians(45.0), math.nan):
+        with pytest.raises(ValueError, match="margin"):
+            RRTPlanner(margin=bad)
+
+
+def test_progress_reports_iterations_states_slip_and_time_left():
+    calls = []
+    problem = PlanningProblem(load_scenario("s2-two-point"))
+    RRTPlanner(seed=0).solve(problem, progress=lambda i, n, detail="": calls.append((i, n, detail)))
+    assert len(calls) >= 2
+    i, n, detail = calls[0]
+    assert n == 0 and "states explored" in detail and "s left" in detail
+    i, n, detail = calls[-1]
+    assert i == n > 0 and detail.startswith("done: slip") and "least margin" in detail
+    assert any("best slip" in d and "mm" in d for _, _, d in calls)
+
+
+def test_cli_margin_deg_option(tmp_path):
+    out = tmp_path / "p.json"
+    r = _run("plan", "s1-single-pivot", "--out", str(out), "--margin-deg", "45")
+    assert r.returncode == 2 and "--margin-deg" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+    r = _run("plan", "s1-single-pivot", "--out", str(out), "--margin-deg", "0.5", "--seed", "2")
+    assert r.returncode == 0, r.stderr
+    import json
+
+    plan = json.loads(out.read_text())
+    assert plan["stats"]["margin_deg"] == 0.5
+    assert plan["stats"]["least_margin_deg"] >= 0.5 - 1e-9

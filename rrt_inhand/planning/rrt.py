@@ -103,7 +103,7 @@ class RRTPlanner:
     improvement.
 
     ``algorithm``: ``rrt`` (default), ``kpiece`` or ``est``; ``seed``: same seed, same plan;
-    ``time_limit`` (s, search and improvement together) and ``max_iterations`` bound the
+    ``time_limit`` (s, search and improvement together, after the greedy reference) and ``max_iterations`` bound the
     search; ``margin`` (rad, in [0, 45 deg)) keeps every direction that far inside both edges
     of its cone (states whose cone is narrower than ``2 margin`` are invalid);
     ``slip_weight`` in [0, 1] mixes each sampled direction towards the cone's least-slip
@@ -143,9 +143,9 @@ class RRTPlanner:
             raise NoPlanFound(f"the mode rotates {start.mode.rotation}, the goal lies the "
                               "other way", start.angle)
         t0 = time.perf_counter()
-        deadline = t0 + self.time_limit
         multi = is_multimode(problem)
         budget = max(self._slip_budget(problem, MultiModePlanner() if multi else None), 1e-4)
+        deadline = time.perf_counter() + self.time_limit  # search and improvement
         model = KinoModel(problem, multi, budget, self.margin)
         t = problem.scenario.task
         kp = model.kino_problem(ob.GoalSpec(t.goal_angle, 1e-9, t.goal_grasp,
