@@ -2,10 +2,10 @@
 anytime local improvement of the solution under the same oracle.
 
 The state vector and the callables are :mod:`rrt_inhand.planning.kino`'s. Validity: the
-planning cone (robust by default, nominal with ``--naive``) is at least ``2 margin`` wide, the
-grasp centre is on the object (and inside ``task.grasp_region``) and no vertex penetrates a
-surface except the mode's contacts. Controls are ``u`` in ``[0, 1]`` mapped into
-``[lo + margin, hi - margin]`` of the cone at every increment's own start state (see
+planning cone (robust by default, nominal with ``--naive``) is non-empty, the grasp centre is
+on the object (and inside ``task.grasp_region``) and no vertex penetrates a surface except
+the mode's contacts. Controls are ``u`` in ``[0, 1]`` mapped into ``[lo + m, hi - m]`` of the
+cone at every increment's own start state, ``m = min(margin, 0.49 width)`` (see
 :mod:`rrt_inhand.planning.ompl`), biased towards the cone's least-slip edge.
 
 The first solution is then improved (:mod:`rrt_inhand.planning.ompl.improve`): directions are
@@ -103,11 +103,14 @@ class RRTPlanner:
     improvement.
 
     ``algorithm``: ``rrt`` (default), ``kpiece`` or ``est``; ``seed``: same seed, same plan;
-    ``time_limit`` (s, search and improvement together, after the greedy reference) and ``max_iterations`` bound the
-    search; ``margin`` (rad, in [0, 45 deg)) keeps every direction that far inside both edges
-    of its cone (states whose cone is narrower than ``2 margin`` are invalid);
+    ``time_limit`` (s, search and improvement together, after the greedy reference) and
+    ``max_iterations`` bound the search; ``margin`` (rad, in [0, 45 deg)) keeps every direction
+    that far inside both edges of its cone, or near the middle (0.49 of the width from each
+    edge) of a cone narrower than ``2 margin``;
     ``slip_weight`` in [0, 1] mixes each sampled direction towards the cone's least-slip
-    edge (``slip_power`` crowds samples there); ``solutions``: stop the search after this many
+    edge (``slip_power`` crowds samples there); ``max_increments``: longest motion (1 deg
+    increments; 20 needs half the iterations of 10 on S1, S2, M1, m2 and the goal-grasp
+    variant); ``solutions``: stop the search after this many
     and improve the one with the largest least margin (default 1); ``improve``: run the
     improvement. In-hand slip is bounded by a budget (a state coordinate accumulates it):
     ``slip_factor`` (2) times the robust greedy plan's slip on the same task, or
@@ -122,7 +125,7 @@ class RRTPlanner:
     slip_weight: float = 0.85
     slip_power: float = 8.0
     solutions: int | None = None
-    max_increments: int = 10
+    max_increments: int = 20
     goal_bias: float = 0.2
     slip_factor: float = 2.0
     slip_budget: float | None = None
