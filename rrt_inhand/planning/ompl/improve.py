@@ -13,13 +13,15 @@ callable). Every increment's direction thus stays inside the margin cone where i
 rollout is accepted when every state is valid (bounds, ``valid``, a cone of width at least
 ``2 m``), it ends in the goal region and its total in-hand slip ``sum |d(gx, gy)|`` is smaller.
 
-The search: ``lam = 1`` everywhere (the greedy least-slip plan with the margin; accepted, it is
-optimal per increment and the search has converged); else bisection of one global ``lam``;
-then, level by level, the plan is cut into 2, 4, 8, ... pieces and each piece's ``lam`` is
-raised by bisection (a rollout restarts from the piece's first state). It stops at convergence
-(a level gains less than ``rel_tol``, or ``lam = 1`` everywhere), after ``max_levels`` levels,
-or at the deadline. Without a deadline cut the result depends only on the inputs (same seed,
-same plan).
+The search: ``lam = 1`` everywhere (every increment takes the target direction where it
+starts: the greedy least-slip plan with the margin; accepted, nothing is left to pull and the
+search has converged); else a step-halving line search on one
+global ``lam`` (1, then halved after each rejected rollout, kept after an accepted one, whose
+plan becomes the new reference); then, level by level, the plan is cut into 2, 4, ... pieces
+and each piece gets the same line search (a rollout restarts from the piece's first state). It
+stops at convergence (a level gains less than ``rel_tol``), after ``max_levels`` levels, after
+``max_rollouts`` or at the deadline. Without a deadline cut the result depends only on the
+inputs (same seed, same plan).
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ TargetFn = Callable[[np.ndarray], float]
 
 @dataclass(frozen=True)
 class ImproveOptions:
-    """``bisections`` per ``lam`` search (resolution ``2^-bisections``); ``max_levels``: finest
+    """``bisections``: halvings per line search (``bisections + 1`` rollouts at most, finest
+    step ``2^-bisections``); ``max_levels``: finest
     level (``2^level`` pieces); ``rel_tol``: a level gaining less than this fraction of the
     slip ends the search; ``max_rollouts`` bounds the work (with the deadline)."""
 
