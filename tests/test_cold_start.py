@@ -61,7 +61,8 @@ def _compilers(cache: Path) -> list[int]:
 
 def test_cold_cache_announced_once_compiled_in_background_then_warm(tmp_path):
     cache = tmp_path / "numba-cache"
-    cold = _plan(tmp_path, "s1-single-pivot", "cold", NUMBA_CACHE_DIR=str(cache))
+    cold = _plan(tmp_path, "s1-single-pivot", "cold", NUMBA_CACHE_DIR=str(cache),
+                 CONTACT_MODES_JIT="auto")
     assert cold.stderr.count(NOTICE) == 1
     assert "compiling mechanics kernels, first run only" in NOTICE
     # the background compiler finishes its queue after the planning process has ended and
@@ -71,7 +72,8 @@ def test_cold_cache_announced_once_compiled_in_background_then_warm(tmp_path):
         time.sleep(0.2)
     assert not _compilers(cache)
     assert any(n.startswith("_kernel.robust_batch") for n in _index_files(cache))
-    warm = _plan(tmp_path, "s1-single-pivot", "warm", NUMBA_CACHE_DIR=str(cache))
+    warm = _plan(tmp_path, "s1-single-pivot", "warm", NUMBA_CACHE_DIR=str(cache),
+                 CONTACT_MODES_JIT="auto")
     assert NOTICE not in warm.stderr
     a = (tmp_path / "s1-single-pivot-cold.json").read_bytes()
     assert a == (tmp_path / "s1-single-pivot-warm.json").read_bytes()
