@@ -124,7 +124,8 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     print(f"{args.planner}, margin {args.margin_deg:g} deg, time limit {args.time_limit:g} s, "
           f"{args.seeds} seeds; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"| {'scenario':<24} | success | median s | max s | slip/greedy | worst | margin deg |")
+    print(f"| {'scenario':<24} | success | median s | {'max s':>6} | {'slip/greedy':>12} | "
+          f"{'worst':>9} | margin deg |")
     print("|" + "|".join("-" * w for w in (26, 9, 10, 8, 14, 11, 12)) + "|")
     for name in args.scenarios:
         print(planning_row(name, args), flush=True)
@@ -132,7 +133,7 @@ def main(argv=None) -> None:
           "plan's; margin: the least margin (deg) over all plans")
     if args.cold_runs > 0:
         print()
-        print(f"| {'plan s1-single-pivot':<26} | median s | max s | x warm |")
+        print(f"| {'plan s1-single-pivot':<26} | median s | {'max s':>6} | {'x warm':>8} |")
         print("|" + "|".join("-" * w for w in (28, 10, 8, 10)) + "|")
         for row in start_rows(args.cold_runs):
             print(row, flush=True)
