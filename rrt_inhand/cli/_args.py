@@ -147,15 +147,16 @@ def check_distinct(outputs: Iterable[Path | None], inputs: Iterable[str | Path |
 
 
 def progress(label: str) -> Callable[..., None]:
-    """A stderr progress callback ``cb(i, n, detail="")``: redrawn in place on a terminal,
-    about ten lines otherwise. ``n <= 0`` means no known total (a search bounded by time):
-    ``label: i  detail``, at most one line a second off a terminal; ``i == n > 0`` is the end."""
+    """A stderr progress callback ``cb(i, n, detail="", force=False)``: redrawn in place on a
+    terminal, about ten lines otherwise. ``n <= 0`` means no known total (a search bounded by
+    time): ``label: i  detail``, at most one line a second off a terminal unless ``force`` (an
+    event such as a solution found); ``i == n > 0`` is the end."""
     import time
 
     tty = sys.stderr.isatty()
     last = [-1, -math.inf]
 
-    def cb(i: int, n: int, detail: str = "") -> None:
+    def cb(i: int, n: int, detail: str = "", force: bool = False) -> None:
         done = 0 < n <= i
         text = f"{label}: {i}/{n}" if n > 0 else f"{label}: {i}"
         text += f"  {detail}" if detail else ""
@@ -164,7 +165,7 @@ def progress(label: str) -> Callable[..., None]:
             return
         if n <= 0:
             now = time.monotonic()
-            if now - last[1] >= 1.0:
+            if force or now - last[1] >= 1.0:
                 last[1] = now
                 print(text, file=sys.stderr, flush=True)
             return

@@ -17,6 +17,7 @@ margin (1.04x the greedy plan's slip on S1 and S2 at 0.25 deg).
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from dataclasses import dataclass, replace
@@ -72,24 +73,39 @@ class RRTResult:
 
 
 class _Progress:
-    """Adapts search and improvement reports to the CLI's ``cb(i, n, detail)``: ``i`` the
-    iterations so far, ``n`` the iteration cap (0 when only the time limit bounds the search),
-    ``detail`` states explored, best slip so far and time left."""
+    """Adapts search and improvement reports to the CLI's ``cb(i, n, detail, force=False)``:
+    ``i`` the iterations so far, ``n`` the iteration cap (0 when only the time limit bounds the
+    search), ``detail`` states explored, best slip so far and time left; ``force`` marks a
+    solution found or an improvement kept (a callback that throttles its output shows those)."""
 
     def __init__(self, cb) -> None:
         self.cb = cb
         self.iterations = 0
         self.cap = 0
+        self.solutions = 0
+        try:
+            params = inspect.signature(cb).parameters
+        except (TypeError, ValueError):
+            params = {}
+        self.takes_force = "force" in params or any(
+            p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+    def _send(self, detail: str, force: bool) -> None:
+        if self.takes_force:
+            self.cb(self.iterations, self.cap, detail, force=force)
+        else:  # a plain cb(i, n, detail)
+            self.cb(self.iterations, self.cap, detail)
 
     def search(self, p: ob.SearchProgress) -> None:
         self.iterations, self.cap = p.iterations, p.max_iterations or 0
         best = "none yet" if p.best_slip is None else f"{p.best_slip * 1e3:.3f} mm"
-        self.cb(p.iterations, self.cap, f"iterations; {p.states} states explored, best slip "
-                f"{best}, {p.time_left:.1f} s left")
+        found, self.solutions = p.solutions > self.solutions, p.solutions
+        self._send(f"iterations; {p.states} states explored, best slip {best}, "
+                   f"{p.time_left:.1f} s left", found)
 
     def improving(self, rollouts: int, slip: float, left: float) -> None:
-        self.cb(self.iterations, self.cap, f"iterations; improving: {rollouts} rollouts, best "
-                f"slip {slip * 1e3:.3f} mm, {max(left, 0.0):.1f} s left")
+        self._send(f"iterations; improving: {rollouts} rollouts, best slip "
+                   f"{slip * 1e3:.3f} mm, {max(left, 0.0):.1f} s left", True)
 
     def done(self, plan: Plan) -> None:
         n = max(self.iterations, 1)
