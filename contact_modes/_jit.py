@@ -11,8 +11,8 @@ switches to its compiled version as soon as the background process has it. That 
 once on stderr ("compiling mechanics kernels, first run only"). The background process ends by
 itself when its queue is done and this process has finished.
 
-``CONTACT_MODES_JIT=now`` compiles in this process instead (the old behaviour), ``=off`` never
-compiles (pure Python).
+``CONTACT_MODES_JIT=now`` compiles in this process instead (the old behaviour, silent: the test
+suite uses it), ``=off`` never compiles (pure Python).
 """
 
 from __future__ import annotations
@@ -125,7 +125,7 @@ class _Cold:
         self.worker = subprocess.Popen(
             [sys.executable, "-c", "from contact_modes import _jit; _jit.worker()"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            env=env, start_new_session=True)
+            env=env, cwd=root, start_new_session=True)  # cwd: this contact_modes comes first
         os.set_blocking(self.worker.stdout.fileno(), False)
 
     def _send(self, key: tuple, args: tuple) -> None:
