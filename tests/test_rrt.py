@@ -201,3 +201,27 @@ def test_cli_margin_deg_option(tmp_path):
     plan = json.loads(out.read_text())
     assert plan["stats"]["margin_deg"] == 0.5
     assert plan["stats"]["least_margin_deg"] >= 0.5 - 1e-9
+
+
+def test_one_robust_oracle_for_every_planner(s1):
+    """PlanningProblem.cone, the RRT's model and the multi-mode planners all go through
+    planning.problem.robust_cone / robust_arg (one place to switch the robust method)."""
+    from contact_modes import vertex_oracle
+    from rrt_inhand.planning.kino import KinoModel
+    from rrt_inhand.planning.problem import DEFAULT_ROBUST_METHOD, robust_cone
+
+    st = initial_state(s1)
+    for method in ("vertex", "box"):
+        problem = PlanningProblem(s1, robust_method=method)
+        ref = robust_cone(s1, st.angle, st.grasp, st.mode, method)
+        got = problem.cone(st.angle, st.grasp, st.mode)
+        assert (got.lo, got.hi) == (ref.lo, ref.hi) and problem.robust_arg == method
+        model = KinoModel(problem, False, 1.0, 0.0)
+        assert model.cone(model.x0) == (ref.lo, ref.hi)
+    # the vertex method is paper eq. 13, computed here directly from the oracle
+    direct = vertex_oracle(s1, st.mode).intersection(st.angle, st.grasp).cone
+    ref = robust_cone(s1, st.angle, st.grasp, st.mode)
+    assert DEFAULT_ROBUST_METHOD == "vertex" and (direct.lo, direct.hi) == (ref.lo, ref.hi)
+    assert PlanningProblem(s1, robust=False).robust_arg is False
+    with pytest.raises(ValueError, match="robust_method"):
+        PlanningProblem(s1, robust_method="nope")
