@@ -11,8 +11,9 @@ switches to its compiled version as soon as the background process has it. That 
 once on stderr ("compiling mechanics kernels, first run only"). The background process ends by
 itself when its queue is done and this process has finished.
 
-``CONTACT_MODES_JIT=now`` compiles in this process instead (the old behaviour, silent: the test
-suite uses it), ``=off`` never compiles (pure Python).
+The background compile is a process-wide measure, so it is opt-in: ``CONTACT_MODES_JIT=auto``
+(what the ``rrt-inhand`` command line sets for itself). The library default ``now`` compiles
+in this process, as numba does (silent); ``off`` never compiles (pure Python).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ def install(g: dict, names: tuple[str, ...]) -> None:
         import numba
     except ImportError:  # pure-Python fallback: same results, slower
         return
-    mode = os.environ.get(ENV, "auto")
+    mode = os.environ.get(ENV, "now")
     if mode == "off":
         return
     jit = numba.njit(cache=True, fastmath=False)

@@ -21,14 +21,17 @@ from rrt_inhand.planning.rrt import RRTPlanner
 
 @pytest.fixture(scope="module")
 def s1_rrt(s1):
-    return RRTPlanner(seed=0).solve(PlanningProblem(s1)).plan
+    return RRTPlanner(seed=0, harden=False).solve(PlanningProblem(s1)).plan
 
 
 @pytest.fixture(scope="module")
-def s1_hard(s1_rrt):
-    plan = harden(s1_rrt)
-    assert plan is not None
-    return plan
+def s1_hard(s1):
+    return RRTPlanner(seed=0).solve(PlanningProblem(s1)).plan  # hardened by default
+
+
+def test_default_plan_is_the_hardened_search_plan(s1_rrt, s1_hard):
+    again = harden(s1_rrt)
+    assert again is not None and again.to_dict()["segments"] == s1_hard.to_dict()["segments"]
 
 
 def test_scenario_at_a_box_point_gives_that_points_cone(s2):
@@ -60,6 +63,7 @@ def test_hardened_rrt_plan_is_certified_with_independent_draws(s1_hard, s1_rrt):
     assert cert.least_margin > math.radians(0.1)
     assert all(r.worst_margin > 0 for r in cert.rollouts)
     # the same angles, one step per planned step; in-hand slip changed by a few per cent
+    # (measured 1.043 -> 1.074 times the robust greedy plan's on S1)
     assert [s.angle for s in s1_hard.steps] == pytest.approx([s.angle for s in s1_rrt.steps])
     assert s1_hard.total_slip() == pytest.approx(s1_rrt.total_slip(), rel=0.1)
 

@@ -153,7 +153,7 @@ def test_default_plan_slips_at_most_1p1_greedy_with_margin(name):
     greedy = GreedyPlanner().solve(problem).total_slip()
     inset = GreedyPlanner(edge_inset=math.radians(0.25)).solve(problem).total_slip()
     for seed in (0, 7):
-        plan = RRTPlanner(seed=seed).solve(problem).plan
+        plan = RRTPlanner(seed=seed, harden=False).solve(problem).plan
         assert plan.total_slip() <= 1.1 * greedy
         assert math.degrees(plan.least_margin()) >= 0.2
         assert plan.total_slip() == pytest.approx(inset, rel=1e-4)
@@ -165,9 +165,26 @@ def test_default_plan_slips_at_most_1p1_greedy_with_margin(name):
 def test_margin_zero_reaches_the_greedy_slip():
     problem = PlanningProblem(load_scenario("s1-single-pivot"))
     greedy = GreedyPlanner().solve(problem)
-    plan = RRTPlanner(seed=1, margin=0.0).solve(problem).plan
+    plan = RRTPlanner(seed=1, margin=0.0, harden=False).solve(problem).plan
     assert plan.total_slip() <= greedy.total_slip() * (1 + 1e-12)
     assert len(plan.steps) == len(greedy.steps)
+    _check_step_by_step(plan, problem)
+
+
+@pytest.mark.parametrize("name, ratio", [("s1-single-pivot", 1.08), ("s2-two-point", 1.16)])
+def test_hardened_default_plan_is_certified_and_what_it_costs_in_slip(name, ratio):
+    """The default plan is also hardened for open-loop execution over the box
+    (planning.certify.harden): it then passes certify with 100 independent draws; measured
+    slip / robust greedy slip 1.074 (S1) and 1.155 (S2) against 1.043 / 1.038 unhardened."""
+    from rrt_inhand.planning.certify import certify
+
+    problem = PlanningProblem(load_scenario(name))
+    greedy = GreedyPlanner().solve(problem).total_slip()
+    plan = RRTPlanner(seed=0).solve(problem).plan
+    cert = certify(plan, draws=100, seed=5)
+    assert cert.certified, cert.first_failure()
+    assert math.degrees(plan.least_margin()) >= 0.2
+    assert plan.total_slip() <= ratio * greedy
     _check_step_by_step(plan, problem)
 
 

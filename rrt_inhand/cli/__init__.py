@@ -105,7 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 def entry() -> None:
     """Console-script entry: run, flush, and leave without interpreter finalisation, which is
     where the OMPL bindings would print their "nanobind: leaked ..." report (noise, not an
-    error); this is the one process-wide measure, and it applies to the command line only."""
+    error). The command line also lets the mechanics compile their kernels in the background on
+    a cold cache (``CONTACT_MODES_JIT=auto``, see ``contact_modes._jit``). Both are process-wide
+    measures, so they live here and apply to the command line only."""
+    os.environ.setdefault("CONTACT_MODES_JIT", "auto")
     try:
         code = main()
     except Exception:  # noqa: BLE001 - a bug: show it, exit 1

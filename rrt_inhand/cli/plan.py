@@ -45,6 +45,10 @@ def register(sub) -> None:
     s.add_argument("--margin-deg", type=_margin_deg, default=None,
                    help="keep every direction this far inside both edges of its cone (deg, "
                    "in [0, 45); default 0.25 for the OMPL planners, 0 for greedy and multimode)")
+    s.add_argument("--no-harden", action="store_true",
+                   help="OMPL planners: skip re-aiming the robust plan so that it also keeps the "
+                        "mode open loop at the box vertices and random box points (less slip, "
+                        "usually not certified)")
     s.set_defaults(func=run)
 
 
@@ -76,7 +80,8 @@ def _make_planner(args):
         60.0 if args.robust_method == "box" else 10.0)
     return RRTPlanner(algorithm=args.planner, seed=args.seed, time_limit=limit,
                       max_iterations=args.iterations,
-                      margin=DEFAULT_MARGIN if inset is None else inset)
+                      margin=DEFAULT_MARGIN if inset is None else inset,
+                      harden=not args.no_harden)
 
 
 def run(args) -> int:
@@ -97,6 +102,10 @@ def run(args) -> int:
           f"{math.degrees(scn.task.goal_angle):.1f} deg", file=sys.stderr)
     result = planner.solve(problem, progress=progress("planning"))
     plan: Plan = result if isinstance(result, Plan) else result.plan
+    if problem.robust and scn.is_uncertain:
+        from rrt_inhand.planning.certify import stamp
+
+        stamp(plan)  # stats.certified: worst-case margins and open-loop rollouts over the box
     graph = getattr(result, "graph", None)
     if args.graph and graph is None:
         raise UsageError("--graph: this plan has no mode graph")
@@ -138,6 +147,11 @@ def print_summary(plan) -> None:
         ("in-hand slip mm", f"{plan.total_slip() * 1e3:.3f}"),
         ("least margin deg", f"{math.degrees(plan.least_margin()):.4f}"),
     ]
+    if "certified" in s:
+        m = s.get("worst_case_margin_deg")
+        rows.append(("certified", f"{'yes' if s['certified'] else 'no'} (worst-case margin "
+                                  f"{'-' if m is None else f'{m:.4f}'} deg, "
+                                  f"{s.get('certify_rollouts', 0)} box points rolled out)"))
     if "planning_time_s" in s:
         rows.append(("planning time s", f"{s['planning_time_s']:.3f}"))
     if "seed" in s:

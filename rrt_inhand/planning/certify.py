@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from contact_modes import Cone, ContactMode, intersect_arcs, motion_cone, wrap_angle
+from contact_modes import Cone, ContactMode, ModeError, intersect_arcs, motion_cone, wrap_angle
 from contact_modes.cones import box_vertices
-from contact_modes.kinematics import State, Step, solve_origin, step
+from contact_modes.kinematics import State, Step, arc_solver, solve_origin, step
 from contact_modes.uncertainty import box_dims, scenario_at
 from rrt_inhand.formats.plan import Plan
 from rrt_inhand.planning.problem import PlanningProblem
@@ -165,7 +165,10 @@ def rollout(plan: Plan, z: np.ndarray, kind: str = "draw") -> Rollout:
         if m <= 0.0:
             return Rollout(zt, kind, k, worst, r.state.angle,
                            f"the direction is {math.degrees(-m):.3f} deg outside the true cone")
-        r.advance(theta, length, h_plan)
+        try:
+            r.advance(theta, length, h_plan)
+        except ModeError as exc:
+            return Rollout(zt, kind, k, 0.0, r.state.angle, str(exc))
     return Rollout(zt, kind, None, worst, r.state.angle)
 
 
@@ -211,6 +214,8 @@ class _Replay:
         return motion_cone(self.true, self.state.angle, self.state.grasp, self.state.mode)
 
     def advance(self, theta: float, length: float, h_plan: float) -> None:
+        """Move the gripper by ``length`` (m) in direction ``theta``; :class:`ModeError` when
+        the model cannot (the direction is on or outside its cone's edge)."""
         probe = step(self.true, self.state, theta, h_plan)
         moved = float(np.hypot(*probe.gripper_delta))
         h = h_plan * length / moved if moved > 0 else h_plan
@@ -218,34 +223,48 @@ class _Replay:
             else probe.end
 
 
-def _choose(theta: float, arcs: list[Cone], shrink: list[float]) -> float | None:
-    """``theta`` if it lies in every arc shrunk by its margin, else the nearest direction that
-    does (``None`` when the shrunk arcs have nothing in common)."""
+def _common(arcs: list[Cone], shrink: list[float]) -> Cone | None:
+    """The arc common to every arc shrunk by its margin (``None`` when there is none)."""
     lo = np.array([c.lo + m for c, m in zip(arcs, shrink, strict=True)])
     hi = np.array([c.hi - m for c, m in zip(arcs, shrink, strict=True)])
     if np.any(hi < lo):
         return None
     common = intersect_arcs(np.array([wrap_angle(x) for x in lo]),
                             np.array([wrap_angle(a) + (b - a) for a, b in zip(lo, hi, strict=True)]))
-    if common is None:
-        return None
-    c = Cone(*common)
+    return None if common is None else Cone(*common)
+
+
+def _nearest(theta: float, c: Cone) -> float:
+    """``theta`` when it lies in ``c``, else the nearer end of ``c``."""
     if c.contains(theta):
         return theta
-    # the nearer end of the common arc
     return c.lo if abs(wrap_angle(theta - c.lo)) <= abs(wrap_angle(theta - c.hi)) else c.hi
+
+
+def _aim(scn, state: State, theta: float, common: Cone, least_slip: bool) -> float:
+    """The direction of a hardened step inside ``common``: the least-slip one (the paper's
+    objective, MECHANICS 8) or, for a task with a goal grasp, the planned one moved in."""
+    if least_slip:
+        dec = arc_solver(scn, state.angle, state.grasp[0], state.grasp[1],
+                         state.mode).least_slip(common)
+        if dec is not None:
+            return dec.theta
+    return _nearest(theta, common)
 
 
 def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: float =
            math.radians(0.05), method: str | None = None) -> Plan | None:
     """A copy of ``plan`` whose every direction also keeps the mode open loop for the box
     vertices and ``draws`` random box points (with ``true_margin`` rad inside each true cone),
-    staying inside the planning cone with the step's own margin where possible; the states
+    staying inside the planning cone with the step's own margin where possible; among those
+    directions it takes the least-slip one (without a goal grasp) or the one nearest the
+    planned direction (with one); the states
     are re-integrated on the model (same rotation increments, so the same angles). ``None``
     when no direction satisfies all of them at some step or a re-integrated state leaves the
     problem's valid set."""
     problem = _problem(plan, method)
     replays = [_Replay(plan, z) for _, z in rollout_points(plan.scenario, draws, seed)]
+    least_slip = plan.scenario.task.goal_grasp is None
     scn = plan.scenario
     s0 = plan.start
     mode0 = plan.segments[0].mode
@@ -261,18 +280,22 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
         if cone is None or any(c is None for c in true_cones):
             return None
         keep = max(0.0, min(ps.margin, cone.width / 2))
-        new = _choose(theta, [cone, *true_cones], [keep] + [true_margin] * len(true_cones))
-        if new is None:
-            new = _choose(theta, [cone, *true_cones], [0.0] + [true_margin] * len(true_cones))
-        if new is None:
+        common = _common([cone, *true_cones], [keep] + [true_margin] * len(true_cones))
+        if common is None:
+            common = _common([cone, *true_cones], [0.0] + [true_margin] * len(true_cones))
+        if common is None:
             return None
+        new = _aim(scn, state, theta, common, least_slip)
         st = step(scn, state, new, h, problem.integrator)
         if problem.invalid_reason(st.end) is not None:
             return None
         out.append((st, cone))
         length = float(np.hypot(*st.gripper_delta))
-        for r in replays:
-            r.advance(new, length, h)
+        try:
+            for r in replays:
+                r.advance(new, length, h)
+        except ModeError:
+            return None
         state = st.end
     if not problem.at_goal(state):
         return None
@@ -286,3 +309,18 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
+
+
+PLAN_DRAWS = 32  # random box points `plan` rolls out (after the vertices) for stats.certified
+
+
+def stamp(plan: Plan, draws: int = PLAN_DRAWS, seed: int = 0) -> Certificate:
+    """Certify ``plan`` and record the verdict in ``plan.stats``: ``certified``,
+    ``worst_case_margin_deg`` (the least worst-case margin of its steps) and
+    ``certify_rollouts`` (how many box points were rolled out)."""
+    cert = certify(plan, draws=draws, seed=seed)
+    plan.stats["certified"] = cert.certified
+    plan.stats["worst_case_margin_deg"] = (math.degrees(cert.least_margin)
+                                           if math.isfinite(cert.least_margin) else None)
+    plan.stats["certify_rollouts"] = len(cert.rollouts)
+    return cert

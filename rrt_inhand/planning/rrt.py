@@ -30,6 +30,7 @@ from rrt_inhand.formats.modegraph import ModeGraph
 from rrt_inhand.formats.plan import Plan
 from rrt_inhand.formats.tree import SearchTree
 from rrt_inhand.planning import ompl as ob
+from rrt_inhand.planning.certify import harden
 from rrt_inhand.planning.greedy import GreedyPlanner
 from rrt_inhand.planning.kino import KinoModel, is_multimode, state_to_x, x_to_state
 from rrt_inhand.planning.multimode import MultiModePlanner
@@ -130,7 +131,9 @@ class RRTPlanner:
     and improve the one with the largest least margin (default 1); ``improve``: run the
     improvement. In-hand slip is bounded by a budget (a state coordinate accumulates it):
     ``slip_factor`` (2) times the robust greedy plan's slip on the same task, or
-    ``slip_budget`` (m) if given.
+    ``slip_budget`` (m) if given. ``harden``: on robust plans, re-aim the directions so that
+    the plan also keeps the mode open loop for the box vertices and random box points
+    (:func:`rrt_inhand.planning.certify.harden`).
     """
 
     algorithm: str = "rrt"
@@ -145,6 +148,7 @@ class RRTPlanner:
     goal_bias: float = 0.2
     slip_factor: float = 2.0
     slip_budget: float | None = None
+    harden: bool = True
     improve: bool = True
     improve_options: ImproveOptions = ImproveOptions()
     name: str = "rrt"
@@ -180,6 +184,10 @@ class RRTPlanner:
             traj = imp.trajectory
         plan = self._plan(problem, model, traj, res.stats, budget, imp,
                           time.perf_counter() - t0)
+        if self.harden and problem.robust and problem.scenario.is_uncertain:
+            # keep the mode open loop for the box vertices and random box points too
+            # (planning.certify.harden); a plan it cannot harden is kept as it is
+            plan = harden(plan) or plan
         search_plan = plan if imp is None else self._plan(problem, model, res.trajectory,
                                                            res.stats, budget, None, 0.0)
         if multi:
