@@ -217,7 +217,12 @@ def test_setpoints_beyond_limits_are_rejected_and_never_applied(server, code):
     drv.close()
     time.sleep(0.05)
     log = read_log(server.log_path)
-    assert [e["seq"] for e in _applied(log)] == [sp.seq for sp in sent]
+    # The bad setpoint arrives before the good ones' ticks (the 0.1 s playout delay): the
+    # fault discards them too; nothing after the fault, and never the bad one, is applied.
+    applied = [e["seq"] for e in _applied(log)]
+    stop = next(e for e in log if e["event"] == "stopped")
+    assert applied == [sp.seq for sp in sent][: len(applied)]
+    assert len(applied) + stop["discarded"] == len(sent) and bad.seq not in applied[len(sent):]
     assert any(e["event"] == "fault" and e["code"] == code for e in log)
     _assert_stopped_and_within_limits(log, start=start.gripper_world)
 
@@ -280,7 +285,8 @@ def test_client_refuses_a_server_of_another_version():
         conn, _ = lst.accept()
         conn.recv(1 << 16)
         conn.sendall(P.encode({**P.welcome(
-            backend="kinematic", limits=Limits(), watchdog_s=0.1, heartbeat_s=0.2,
+            backend="kinematic", limits=Limits(), period_s=0.004, watchdog_s=0.1,
+            heartbeat_s=0.2, idle_timeout_s=2.0,
             state_=P.parse_state({"state": {"seq": -1, "t": 0.0, "p": [0, 0]}})),
             "version": 7}))
         time.sleep(0.2)
@@ -323,16 +329,26 @@ def test_disconnect_without_stop_stops_the_robot(server):
     assert any(e["event"] == "stopped" and e["reason"] == "client disconnected" for e in log)
 
 
-def test_idle_session_stays_alive_on_heartbeats_and_stop_is_confirmed(server):
-    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}", heartbeat_s=0.1)
+def test_heartbeats_do_not_keep_an_idle_session_and_stop_is_confirmed(server):
+    # issue 12: "an idle client with heartbeats holds the robot forever"
+    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}", heartbeat_s=0.05)
     st = drv.connect(S1, StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
     assert st.seq == -1 and drv.limits == LIMITS and drv.backend == "kinematic"
-    time.sleep(0.8)  # longer than the server's idle timeout (0.5 s): heartbeats keep it open
-    assert server.last_outcome is None
+    assert drv.welcome.idle_timeout_s == 0.5 and drv.period_s == pytest.approx(0.004)
+    assert server.wait_sessions(1, timeout=5.0)  # ends although the client heartbeats
+    assert server.last_outcome == "fault:idle_timeout"
+    with pytest.raises(RemoteError) as info:
+        drv.stop()
+    assert info.value.code == "idle_timeout"
+    drv.close()
+
+
+def test_stop_before_any_setpoint_is_confirmed(server):
+    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}")
+    drv.connect(S1, StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
     state = drv.stop()
-    assert state.stopped
-    time.sleep(0.05)
-    assert server.last_outcome == "stopped"
+    assert state.stopped and state.p_world_gripper == (0.0, 0.06)
+    assert server.wait_sessions(1, timeout=5.0) and server.last_outcome == "stopped"
     assert json.dumps(read_log(server.log_path)[-1]).count("client:done") == 1
 
 
@@ -358,4 +374,5 @@ def test_server_cli_refuses_non_loopback_addresses(capsys):
     from rrt_inhand.execution.server import main
 
     assert main(["--host", "192.0.2.7", "--port", "0"]) == 2
-    assert "loopback only" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "not loopback" in err and "--token-file" in err and len(err.splitlines()) == 1

@@ -7,9 +7,10 @@ whenever, ``stop`` at the end or on any fault, ``close`` to release it. Drivers 
 ``realtime = True`` (a remote robot) expect the caller to send each setpoint at its time;
 simulated drivers (``realtime = False``) advance their own clock by the setpoint's time step.
 
-:class:`LimitGuard` is the one implementation of the motion limits (workspace box, speed,
-acceleration, sequence and time order); the reference server and the in-process kinematic
-driver apply it to every setpoint before it can move anything.
+:class:`LimitGuard` checks a stream against the limits on the stream's own times (the
+in-process kinematic driver, whose clock IS the trajectory). :class:`StreamGuard` is what a
+real-time robot applies (the reference server): motion is judged on the robot's control period
+and its own commanded and measured positions; the client's times only order the samples.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "RobotState",
     "Setpoint",
     "StartPose",
+    "StreamGuard",
 ]
 
 _REL_TOL = 1e-6  # relative slack on the limits (float round-off of a limit-hugging trajectory)
@@ -250,6 +252,83 @@ class LimitGuard:
                 raise LimitViolation("accel", f"setpoint {sp.seq} changes velocity by "
                                      f"{dv:.6g} m/s in {dt:.6g} s, more than {lim.max_accel} "
                                      "m/s^2")
+        self.last = sp
+
+
+class StreamGuard:
+    """Checks setpoints applied one per control period ``period`` (s) against :class:`Limits`,
+    on the robot's own motion (the client's ``t`` only has to increase).
+
+    ``commanded`` is the position (m) the robot holds before the first setpoint, ``measured``
+    where it IS (m). With ``c_k`` the applied positions and ``c_{-1} = c_{-2} = commanded``
+    (at rest), every setpoint must satisfy (relative slack 1e-6 plus 1e-12 m / 1e-9 m/s):
+
+    - ``seq`` is the previous + 1 (the first 0) and ``t`` increases strictly (``out_of_order``);
+    - ``p`` in the workspace (``workspace``);
+    - the first: ``|p_0 - measured| <= max_start_offset`` (``start_offset``);
+    - ``|c_k - c_{k-1}| <= max_speed period`` and ``|v_k| <= max_speed`` (``speed``);
+    - ``|c_k - 2 c_{k-1} + c_{k-2}| <= max_accel period^2`` and
+      ``|v_k - v_{k-1}| <= max_accel period`` with ``v_{-1} = 0`` (``accel``).
+
+    So a stream must start at the robot, from rest, and ramp up; nothing is clipped: a
+    violation raises :class:`LimitViolation` and the setpoint is not accepted.
+    """
+
+    def __init__(self, limits: Limits, period: float, commanded: tuple[float, float],
+                 measured: tuple[float, float]) -> None:
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be positive, got {period!r}")
+        self.limits = limits
+        self.period = float(period)
+        self.measured = np.asarray(measured, dtype=float)
+        c = np.asarray(commanded, dtype=float)
+        self._c1, self._c2 = c.copy(), c.copy()  # c_{k-1}, c_{k-2}
+        self._v1 = np.zeros(2)
+        self.last: Setpoint | None = None
+
+    def _order(self, sp: Setpoint) -> None:
+        prev = self.last
+        want = 0 if prev is None else prev.seq + 1
+        if sp.seq != want:
+            raise LimitViolation("out_of_order", f"setpoint seq {sp.seq}, expected {want}")
+        if prev is not None and not sp.t > prev.t:
+            raise LimitViolation("out_of_order", f"setpoint {sp.seq} time {sp.t} s is not "
+                                 f"after {prev.t} s")
+
+    def check(self, sp: Setpoint) -> None:
+        """Raise :class:`LimitViolation` if ``sp`` may not be applied next; else accept it."""
+        lim, h = self.limits, self.period
+        self._order(sp)
+        p = np.asarray(sp.p_world_gripper)
+        v = np.asarray(sp.v_world_gripper)
+        if not lim.contains(sp.p_world_gripper):
+            raise LimitViolation("workspace", f"setpoint {sp.seq} at {tuple(p)} m is outside "
+                                 f"the workspace {lim.workspace}")
+        if self.last is None:
+            off = float(np.linalg.norm(p - self.measured))
+            if off > lim.max_start_offset:
+                raise LimitViolation("start_offset", f"first setpoint is {off:.6g} m from "
+                                     f"where the robot is, more than {lim.max_start_offset} m")
+        step = float(np.linalg.norm(p - self._c1))
+        if step > lim.max_speed * h * (1 + _REL_TOL) + 1e-12:
+            raise LimitViolation("speed", f"setpoint {sp.seq} moves the robot {step:.6g} m in "
+                                 f"one period ({h:.6g} s): {step / h:.6g} m/s > "
+                                 f"{lim.max_speed} m/s")
+        speed = float(np.linalg.norm(v))
+        if speed > lim.max_speed * (1 + _REL_TOL) + _ABS_TOL:
+            raise LimitViolation("speed", f"setpoint {sp.seq} velocity {speed:.6g} m/s exceeds "
+                                 f"{lim.max_speed} m/s")
+        dd = float(np.linalg.norm(p - 2.0 * self._c1 + self._c2))
+        if dd > lim.max_accel * h * h * (1 + _REL_TOL) + 1e-12:
+            raise LimitViolation("accel", f"setpoint {sp.seq}: second difference of the "
+                                 f"applied positions {dd:.6g} m, {dd / (h * h):.6g} m/s^2 > "
+                                 f"{lim.max_accel} m/s^2")
+        dv = float(np.linalg.norm(v - self._v1))
+        if dv > lim.max_accel * h * (1 + _REL_TOL) + _ABS_TOL:
+            raise LimitViolation("accel", f"setpoint {sp.seq} changes the fed-forward "
+                                 f"velocity by {dv:.6g} m/s in one period: "
+                                 f"{dv / h:.6g} m/s^2 > {lim.max_accel} m/s^2")
+        self._c2, self._c1, self._v1 = self._c1, p.copy(), v.copy()
         self.last = sp
 
 

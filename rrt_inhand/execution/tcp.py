@@ -1,14 +1,21 @@
 """Client driver of the streaming protocol: ``tcp://HOST:PORT`` (``docs/protocol.md``).
 
 A reader thread turns the server's messages into the latest :class:`RobotState` and records
-the first error; a heartbeat thread keeps an idle session alive. Every method raises
-:class:`~rrt_inhand.errors.RobotError` with the reason (the server's error code and message,
-a lost connection, or missing feedback) once the session has failed.
+the first error; a heartbeat thread answers the server's heartbeats (they do not keep an idle
+session open: the server ends a session without setpoints after its ``idle_timeout_s``). Every
+method raises :class:`~rrt_inhand.errors.RobotError` with the reason (the server's error code
+and message, a lost connection, or missing feedback) once the session has failed.
+
+The robot applies one setpoint per control period (``period_s`` of its welcome): ``send``
+refuses setpoints whose times are not one period apart, and the states lag the sends by the
+server's playout delay (``watchdog_s``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
+import os
 import socket
 import threading
 import time
@@ -30,6 +37,21 @@ def parse_url(url: str) -> tuple[str, int]:
     return parts.hostname, parts.port
 
 
+TOKEN_ENV = "RRT_INHAND_ROBOT_TOKEN_FILE"
+
+
+def _token_from_env() -> str | None:
+    path = os.environ.get(TOKEN_ENV)
+    if not path:
+        return None
+    try:
+        with open(path, encoding="utf-8") as f:
+            token = f.read(1 << 16).strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{TOKEN_ENV}: cannot read {path}: {exc}") from None
+    if not token:
+        raise ValueError(f"{TOKEN_ENV}: {path} is empty")
+    return token
 
 
 class RemoteError(RobotError):
@@ -45,8 +67,10 @@ class TcpDriver:
 
     ``feedback_timeout`` (s): longest silence from the server before the run is declared
     lost; ``heartbeat_s`` (s): idle heartbeat period; ``sim``: options forwarded in the hello
-    (sim backend only). Remote hosts need ``allow_remote=True``. ``round_trips`` collects the
-    time (s) from sending each setpoint to receiving its state.
+    (sim backend only); ``token``: the server's shared secret (default: the file named by the
+    environment variable ``RRT_INHAND_ROBOT_TOKEN_FILE``, if set). Remote hosts need
+    ``allow_remote=True``. ``round_trips`` collects the time (s) from sending each setpoint to
+    receiving its state (it includes the server's playout delay).
     """
 
     realtime = True
@@ -54,7 +78,7 @@ class TcpDriver:
     def __init__(self, url: str, *, connect_timeout: float = 2.0,
                  feedback_timeout: float = 0.5, heartbeat_s: float = 0.2,
                  rate_hz: float = 250.0, sim: Mapping | None = None,
-                 allow_remote: bool = False) -> None:
+                 allow_remote: bool = False, token: str | None = None) -> None:
         self.host, self.port = parse_url(url)
         if not allow_remote and not P.is_loopback(self.host):
             raise ValueError(f"{url}: only loopback robots are allowed (allow_remote=True to "
@@ -64,6 +88,12 @@ class TcpDriver:
         self.heartbeat_s = heartbeat_s
         self.rate_hz = rate_hz
         self.sim = dict(sim) if sim else None
+        if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+        self.token = token if token is not None else _token_from_env()
+        self.welcome: P.Welcome | None = None
+        self.period_s = 1.0 / rate_hz
+        self._last_sent: Setpoint | None = None
         self._sock: socket.socket | None = None
         self._lock = threading.Lock()  # socket writes
         self._cv = threading.Condition()
@@ -193,7 +223,9 @@ class TcpDriver:
         t = threading.Thread(target=self._reader, name="rrt-inhand-tcp-reader", daemon=True)
         t.start()
         self._threads = [t]
-        self._write(P.hello(start, scenario=scenario, rate_hz=self.rate_hz, sim=self.sim))
+        self._last_sent = None
+        self._write(P.hello(start, scenario=scenario, rate_hz=self.rate_hz, sim=self.sim,
+                            token=self.token))
         deadline = time.monotonic() + max(self.connect_timeout, 10.0)
         with self._cv:
             while self._welcome is None and self._error is None:
@@ -209,13 +241,17 @@ class TcpDriver:
             self.close()
             raise RobotError(f"the robot at {self.host}:{self.port} did not answer the hello")
         try:
-            limits, watchdog, _, st, backend = P.parse_welcome(self._welcome)
+            wel = P.parse_welcome(self._welcome)
         except P.ProtocolError as exc:
             self.close()
             raise RobotError(f"bad welcome from the robot: {exc}") from exc
-        self._limits, self.server_watchdog_s, self.backend = limits, watchdog, backend
+        self._limits, self.server_watchdog_s, self.backend = wel.limits, wel.watchdog_s, \
+            wel.backend
+        self.period_s = wel.period_s
+        self.welcome = wel
         with self._cv:
-            self._state = st
+            self._state = wel.state
+        st = wel.state
         hb = threading.Thread(target=self._heartbeats, name="rrt-inhand-tcp-heartbeat",
                               daemon=True)
         hb.start()
@@ -227,8 +263,15 @@ class TcpDriver:
         self._raise_if_failed()
         if self._stopped_msg is not None:
             raise RobotError("the robot has stopped; connect again to run")
+        prev = self._last_sent
+        if prev is not None and not math.isclose(setpoint.t - prev.t, self.period_s,
+                                                 rel_tol=1e-6, abs_tol=1e-9):
+            raise RobotError(f"setpoint {setpoint.seq} is {setpoint.t - prev.t:.6g} s after "
+                             f"the previous one; the robot applies one per {self.period_s:g} s "
+                             "(time-parameterise at its rate)")
         self._sent_at[setpoint.seq] = time.monotonic()
         self._write(P.setpoint(setpoint))
+        self._last_sent = setpoint
         if time.monotonic() - self._last_rx > self.feedback_timeout:
             self._fail(RobotError(f"no feedback from the robot for more than "
                                   f"{self.feedback_timeout} s"))
@@ -255,12 +298,15 @@ class TcpDriver:
             raise RobotError(f"the robot did not confirm setpoint {seq} within {timeout} s")
         return self._state
 
-    def stop(self, reason: str = "done", timeout: float = 1.0) -> RobotState:
-        """Ask the robot to halt; waits for its ``stopped`` and closes the session."""
+    def stop(self, reason: str = "done", timeout: float = 1.0, *, now: bool = False
+             ) -> RobotState:
+        """Ask the robot to halt; waits for its ``stopped`` and closes the session. The robot
+        first applies the setpoints it has received (at most its playout delay of motion)
+        unless ``now``; ``timeout`` (s) is on top of that delay."""
         self._raise_if_failed()
         if self._stopped_msg is None:
-            self._write(P.stop(reason))
-            deadline = time.monotonic() + timeout
+            self._write(P.stop(reason, now=now))
+            deadline = time.monotonic() + timeout + 2.0 * self.server_watchdog_s
             with self._cv:
                 while self._stopped_msg is None and self._error is None:
                     left = deadline - time.monotonic()
