@@ -207,3 +207,58 @@ def read_log(path) -> list[dict]:
 
     with open(path, encoding="utf-8") as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+class Raw:
+    """A bare protocol client for sending what a well-behaved driver never would (loopback;
+    every receive times out after ``timeout`` s)."""
+
+    def __init__(self, port: int, timeout: float = 2.0) -> None:
+        import socket
+
+        from rrt_inhand.execution import protocol as P
+
+        self.P = P
+        self.sock = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+        self.reader = P.LineReader()
+        self.pending: list[dict] = []
+
+    def send(self, obj) -> None:
+        self.sock.sendall(obj if isinstance(obj, bytes) else self.P.encode(obj))
+
+    def hello(self, start, **kw) -> dict:
+        self.send(self.P.hello(start, **kw))
+        return self.recv()
+
+    def recv(self) -> dict | None:
+        while not self.pending:
+            data = self.sock.recv(1 << 16)
+            if not data:
+                return None
+            self.pending += [self.P.decode(x) for x in self.reader.feed(data) if x.strip()]
+        return self.pending.pop(0)
+
+    def recv_until(self, kind: str) -> dict | None:
+        while True:
+            msg = self.recv()
+            if msg is None or msg["type"] == kind:
+                return msg
+
+    def all_until_closed(self) -> list[dict]:
+        """Every message until the server closes (or the connection fails)."""
+        out = []
+        while True:
+            try:
+                msg = self.recv()
+            except OSError:
+                return out
+            if msg is None:
+                return out
+            out.append(msg)
+
+    def closed(self) -> bool:
+        self.all_until_closed()
+        return True
+
+    def close(self) -> None:
+        self.sock.close()

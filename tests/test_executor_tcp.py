@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from executor_cases import S1, pivot_plan, read_log, start_server
+from executor_cases import S1, Raw, pivot_plan, read_log, start_server
 
 from rrt_inhand.errors import RobotError
 from rrt_inhand.execution import Limits, Setpoint, StartPose, execute, trajectory_from_plan
@@ -58,47 +58,6 @@ def _assert_stopped_and_within_limits(log, limits=LIMITS, start=None):
         for e in applied:  # a fresh guard accepts every applied setpoint
             guard.check(Setpoint(e["seq"], e["t"], tuple(e["p"]), tuple(e["v"])))
         assert events.index("stopped") > max(i for i, e in enumerate(events) if e == "applied")
-
-
-class Raw:
-    """A bare protocol client for sending what a well-behaved driver never would."""
-
-    def __init__(self, port: int) -> None:
-        self.sock = socket.create_connection(("127.0.0.1", port), timeout=2.0)
-        self.reader = P.LineReader()
-        self.pending: list[dict] = []
-
-    def send(self, obj) -> None:
-        self.sock.sendall(obj if isinstance(obj, bytes) else P.encode(obj))
-
-    def hello(self, start: StartPose, **kw) -> dict:
-        self.send(P.hello(start, **kw))
-        return self.recv()
-
-    def recv(self) -> dict | None:
-        while not self.pending:
-            data = self.sock.recv(1 << 16)
-            if not data:
-                return None
-            self.pending += [P.decode(x) for x in self.reader.feed(data) if x.strip()]
-        return self.pending.pop(0)
-
-    def recv_until(self, kind: str) -> dict | None:
-        while True:
-            msg = self.recv()
-            if msg is None or msg["type"] == kind:
-                return msg
-
-    def closed(self) -> bool:
-        while True:
-            try:
-                if self.recv() is None:
-                    return True
-            except OSError:
-                return True
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 # -- end to end ------------------------------------------------------------------------------

@@ -625,8 +625,7 @@ class RobotServer:
             self._log.write("internal", error=traceback.format_exc(limit=8))
             outcome = "fault:internal"
         finally:
-            with contextlib.suppress(OSError):
-                conn.close()
+            _linger_close(conn)
             with self._done:
                 self.last_outcome = outcome
                 self.sessions += 1
@@ -642,14 +641,13 @@ class RobotServer:
             conn, peer = self._sock.accept()
         except OSError:
             return
+        self.refused += 1
+        self._log.write("busy", peer=[str(x) for x in peer[:2]])
         with contextlib.suppress(OSError):
             conn.setblocking(False)
             conn.send(P.encode(P.error("busy", "another client controls the robot; try "
                                        "again when its session ends")))
-        with contextlib.suppress(OSError):
-            conn.close()
-        self.refused += 1
-        self._log.write("busy", peer=[str(x) for x in peer[:2]])
+        _linger_close(conn, 0.0)
 
     def _check_token(self, given: str | None) -> None:
         if self._token is None:
@@ -657,6 +655,26 @@ class RobotServer:
         ok = given is not None and hmac.compare_digest(given.encode("utf-8"), self._token)
         if not ok:
             raise _Fault("auth", "missing or wrong token")
+
+
+def _linger_close(conn: socket.socket, timeout: float = 0.2) -> None:
+    """Half-close, then read and drop what the client still sends (up to ``timeout`` s, 1 MiB)
+    so that closing does not reset the connection and lose the last message sent to it."""
+    with contextlib.suppress(OSError):
+        conn.shutdown(socket.SHUT_WR)
+    deadline = time.monotonic() + timeout
+    total = 0
+    with contextlib.suppress(OSError, ValueError):
+        while total < P.MAX_LINE:
+            r, _, _ = select.select([conn], [], [], max(deadline - time.monotonic(), 0.0))
+            if not r:
+                break
+            data = conn.recv(1 << 16)
+            if not data:
+                break
+            total += len(data)
+    with contextlib.suppress(OSError):
+        conn.close()
 
 
 def _parser() -> argparse.ArgumentParser:
