@@ -128,8 +128,8 @@ def test_protocol_round_trip_and_rejections():
     st = RobotState(seq=3, t=0.012, p_world_gripper=(0.1, -0.2), stopped=True)
     assert P.parse_state(P.decode(P.encode(P.state(st)))) == st
     start = StartPose(1.2, (0.06, 0.01), (0.0, 0.06))
-    v, s, scen, sim = P.parse_hello(P.decode(P.encode(P.hello(start, scenario=S1))))
-    assert v == P.PROTOCOL_VERSION and s == start and scen == S1 and sim == {}
+    h = P.parse_hello(P.decode(P.encode(P.hello(start, scenario=S1))))
+    assert (h.version, h.start, h.scenario, h.sim) == (P.PROTOCOL_VERSION, start, S1, {})
     with pytest.raises(P.ProtocolError, match="malformed"):
         P.encode({"type": "state", "x": math.nan})
     for line in (b"not json", b"[1, 2]", b'{"seq": 1}', b'{"type": "setpoint", "t": NaN}',
@@ -143,9 +143,10 @@ def test_protocol_round_trip_and_rejections():
                 {"type": "setpoint", "seq": 0, "t": "0", "p": [0, 0], "v": [0, 0]}):
         with pytest.raises(P.ProtocolError, match="malformed"):
             P.parse_setpoint(msg)
-    welcome = P.welcome(backend="kinematic", limits=Limits(), watchdog_s=0.1, heartbeat_s=0.2,
-                        state_=st)
-    welcome["version"] = 2
+    welcome = P.welcome(backend="kinematic", limits=Limits(), period_s=0.004, watchdog_s=0.1,
+                        heartbeat_s=0.2, idle_timeout_s=2.0, state_=st)
+    assert P.parse_welcome(welcome).period_s == 0.004
+    welcome["version"] = P.PROTOCOL_VERSION + 1
     with pytest.raises(P.ProtocolError, match="version"):
         P.parse_welcome(welcome)
     r = P.LineReader(max_line=16)
