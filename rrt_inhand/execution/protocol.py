@@ -378,7 +378,7 @@ def parse_welcome(msg: Mapping) -> Welcome:
                        idle_timeout_s=number(msg, "idle_timeout_s", 0.0, 1e6),
                        state=RobotState.from_dict(msg["state"]),
                        backend=str(msg.get("backend", "")))
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise ProtocolError("malformed", f"bad welcome: {short(exc, 120)}") from None
 
 
