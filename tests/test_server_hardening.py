@@ -351,6 +351,7 @@ def test_a_client_that_never_says_hello_is_dropped(tmp_path):
         msgs = raw.all_until_closed()
         raw.close()
         assert msgs[-1]["code"] == "idle_timeout" and "no hello" in msgs[-1]["message"]
+        s.wait(1)
         _session_works(s)
     finally:
         s.close()
