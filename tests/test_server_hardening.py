@@ -396,7 +396,10 @@ def test_a_stalled_client_faults_and_its_late_setpoints_are_never_applied(servin
     finally:
         proc.kill()
         proc.wait(timeout=5)
-    assert proc.returncode == 3 and out.split() == ["error", "watchdog"]
+    # the client fails on its next send: with the server's error, or, if its first send after
+    # SIGCONT reset the closed connection before it read that error, with a lost connection
+    assert proc.returncode == 3 and out.split()[:1] == ["error"]
+    assert out.split()[1] in ("watchdog", "RobotError"), out
     assert serving.srv.last_outcome == "fault:watchdog"
     log = serving.log()
     applied = [e for e in log if e["event"] == "applied"]
