@@ -448,6 +448,9 @@ class _Session:
             raise _Fault("ahead_of_time", f"setpoint {sp.seq} arrived {slot - now:.3f} s "
                          f"before its slot (one setpoint per {self.period:g} s; lead "
                          f"tolerance {lead} s)")
+        if now > slot + self.srv.watchdog_s:
+            raise _Fault("watchdog", f"setpoint {sp.seq} arrived {now - slot:.3f} s after its "
+                         f"slot (watchdog {self.srv.watchdog_s} s): too late to apply")
         self.queue.append((sp, now))
 
     def _on_heartbeat(self, msg: dict, now: float) -> None:
