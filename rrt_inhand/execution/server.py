@@ -262,6 +262,8 @@ class _Session:
             return self._fault(f.code, f.message)
         except P.ProtocolError as exc:
             return self._fault(exc.code, str(exc).split(": ", 1)[-1])
+        except RobotError as exc:  # the backend failed (e.g. the simulation diverged)
+            return self._fault("backend", P.short(str(exc), 300))
         except Exception as exc:  # noqa: BLE001 - a bug must not leave the robot moving
             self.log.write("internal", error=traceback.format_exc(limit=8))
             return self._fault("internal", f"server error {type(exc).__name__}: "
