@@ -335,3 +335,20 @@ def test_server_cli_refuses_non_loopback_addresses(capsys):
     assert main(["--host", "192.0.2.7", "--port", "0"]) == 2
     err = capsys.readouterr().err
     assert "not loopback" in err and "--token-file" in err and len(err.splitlines()) == 1
+
+
+def test_a_trajectory_at_another_rate_is_refused_by_the_client(server):
+    # the robot applies one setpoint per 4 ms; a 500 Hz trajectory would play twice as fast
+    plan = pivot_plan(S1, 85, 84)
+    with pytest.raises(RobotError, match=r"one per 0.004 s") as info:
+        execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{server.address[1]}"), rate_hz=500.0)
+    assert info.value.report.setpoints_sent == 1
+    assert server.wait_sessions(1, timeout=5.0)
+    assert [e["seq"] for e in _applied(read_log(server.log_path))] in ([], [0])
+
+
+def test_a_client_at_another_rate_is_refused_in_hello(server):
+    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}", rate_hz=500.0)
+    with pytest.raises(RemoteError, match="500 Hz, this robot runs at 250 Hz") as info:
+        drv.connect(S1, StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
+    assert info.value.code == "rate"
