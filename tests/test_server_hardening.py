@@ -304,6 +304,23 @@ def test_a_legal_ramp_from_rest_is_applied_exactly(serving):
     assert np.allclose(np.diff(ticks), H, rtol=0, atol=1e-9)  # one per period, server clock
 
 
+def test_stop_now_holds_at_once_and_discards_the_queue(serving):
+    p0 = START.gripper_world
+    raw = Raw(serving.port)
+    assert raw.hello(START)["type"] == "welcome"
+    for k in range(10):  # 40 ms of setpoints, all queued behind the 0.1 s playout delay
+        raw.send(_line(_sp(k, k * H, p0)))
+    raw.send(P.stop("operator", now=True))
+    msgs = raw.all_until_closed()
+    raw.close()
+    assert msgs[-1]["type"] == "stopped" and msgs[-1]["state"]["stopped"] is True
+    serving.wait(1)
+    log = serving.log()
+    stop = [e for e in log if e["event"] == "stopped"][-1]
+    applied = [e for e in log if e["event"] == "applied"]
+    assert stop["reason"] == "client:operator" and stop["discarded"] + len(applied) == 10
+
+
 def test_start_offset_is_judged_on_the_measured_position():
     # a robot held at (0, 0) that is measured 2 mm away refuses a first setpoint at (0, 0)
     g = StreamGuard(Limits(), H, commanded=(0.0, 0.0), measured=(0.002, 0.0))
