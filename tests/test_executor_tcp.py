@@ -203,8 +203,7 @@ def test_setpoints_beyond_limits_are_rejected_and_never_applied(server, code):
 def test_malformed_and_out_of_order_messages_end_the_session(server, lines, code):
     raw = Raw(server.address[1])
     assert raw.hello(StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))["type"] == "welcome"
-    for line in lines:
-        raw.send(line)
+    raw.send(b"".join(lines))  # one write: the fault must not depend on scheduling
     err = raw.recv_until("error")
     assert err is not None and err["code"] == code and err["message"]
     assert raw.closed()
@@ -279,13 +278,15 @@ def test_bursting_setpoints_ahead_of_time_is_rejected(server):
 def test_disconnect_without_stop_stops_the_robot(server):
     raw = Raw(server.address[1])
     raw.hello(StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
-    raw.send(P.setpoint(Setpoint(0, 0.0, (0.0, 0.06))))
-    assert raw.recv_until("state")["state"]["seq"] == 0
-    raw.close()
-    time.sleep(0.1)
+    raw.send(b"".join(P.encode(P.setpoint(Setpoint(k, 0.004 * k, (0.0, 0.06))))
+                      for k in range(5)))
+    raw.close()  # before the setpoints' ticks (0.1 s playout delay)
+    assert server.wait_sessions(1, timeout=5.0)
     log = read_log(server.log_path)
     assert server.last_outcome == "disconnected"
-    assert any(e["event"] == "stopped" and e["reason"] == "client disconnected" for e in log)
+    stop = next(e for e in log if e["event"] == "stopped")
+    assert stop["reason"] == "client disconnected" and stop["p"] == [0.0, 0.06]
+    assert stop["discarded"] + len(_applied(log)) == 5
 
 
 def test_heartbeats_do_not_keep_an_idle_session_and_stop_is_confirmed(server):

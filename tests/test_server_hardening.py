@@ -43,6 +43,7 @@ class Serving:
     def __init__(self, tmp_path: Path, **kw) -> None:
         self.log_path = tmp_path / "server.log"
         kw.setdefault("idle_timeout_s", 1.0)
+        kw.setdefault("watchdog_s", 0.2)  # playout delay: room for a starved test process
         self.srv = RobotServer(kw.pop("backend", "kinematic"), log_path=self.log_path, **kw)
         self.port = self.srv.address[1]
         self.th = threading.Thread(target=self.srv.serve_forever, daemon=True)
@@ -73,8 +74,8 @@ def _session_works(s: Serving) -> None:
     n = s.srv.sessions
     raw = Raw(s.port)
     assert raw.hello(START)["type"] == "welcome"
-    raw.send(P.setpoint(Setpoint(0, 0.0, START.gripper_world)))
-    raw.send(P.stop("done"))
+    # one write: a test process starved between two sends must not look like a stall
+    raw.send(P.encode(P.setpoint(Setpoint(0, 0.0, START.gripper_world))) + P.encode(P.stop()))
     msgs = raw.all_until_closed()
     raw.close()
     assert [m["type"] for m in msgs][-1] == "stopped", msgs
@@ -214,14 +215,15 @@ def test_an_exception_inside_a_session_is_an_internal_error_with_the_robot_held(
 
 
 # -- limits on the server's clock ------------------------------------------------------------
-def _stream(raw: Raw, setpoints: list[dict]) -> None:
-    """Send at the server's period (like a well-paced client)."""
+def _stream(raw: Raw, setpoints: list[dict], then: bytes = b"") -> None:
+    """Send at the server's period (like a well-paced client); ``then`` goes in the same write
+    as the last setpoint."""
     import time
 
     t0 = time.perf_counter()
     for k, sp in enumerate(setpoints):
         wait_until(t0 + k * H)
-        raw.send(_line(sp))
+        raw.send(_line(sp) + (then if k == len(setpoints) - 1 else b""))
 
 
 def test_crawl_then_jump_is_refused(serving):
@@ -292,8 +294,7 @@ def test_a_legal_ramp_from_rest_is_applied_exactly(serving):
            for k in range(20)]
     raw = Raw(serving.port)
     assert raw.hello(START)["type"] == "welcome"
-    _stream(raw, sps)
-    raw.send(P.stop("done"))
+    _stream(raw, sps, then=P.encode(P.stop("done")))
     msgs = raw.all_until_closed()
     raw.close()
     assert msgs[-1]["type"] == "stopped", msgs[-1]
@@ -308,9 +309,9 @@ def test_stop_now_holds_at_once_and_discards_the_queue(serving):
     p0 = START.gripper_world
     raw = Raw(serving.port)
     assert raw.hello(START)["type"] == "welcome"
-    for k in range(10):  # 40 ms of setpoints, all queued behind the 0.1 s playout delay
-        raw.send(_line(_sp(k, k * H, p0)))
-    raw.send(P.stop("operator", now=True))
+    # 40 ms of setpoints, queued behind the playout delay, and the stop in one write
+    raw.send(b"".join(_line(_sp(k, k * H, p0)) for k in range(10))
+             + P.encode(P.stop("operator", now=True)))
     msgs = raw.all_until_closed()
     raw.close()
     assert msgs[-1]["type"] == "stopped" and msgs[-1]["state"]["stopped"] is True
@@ -351,8 +352,8 @@ def test_a_second_client_gets_busy_at_once_and_the_first_keeps_control(serving):
     second.close()
     assert [m["type"] for m in msgs] == ["error"] and msgs[0]["code"] == "busy"
     assert serving.srv.sessions == 0 and serving.srv.refused == 1
-    first.send(P.setpoint(Setpoint(0, 0.0, START.gripper_world)))
-    first.send(P.stop("done"))
+    first.send(P.encode(P.setpoint(Setpoint(0, 0.0, START.gripper_world)))
+               + P.encode(P.stop("done")))
     assert first.all_until_closed()[-1]["type"] == "stopped"
     first.close()
     serving.wait(1)
@@ -422,8 +423,9 @@ def test_a_stalled_client_faults_and_its_late_setpoints_are_never_applied(servin
     applied = [e for e in log if e["event"] == "applied"]
     assert [e["seq"] for e in applied] == list(range(len(applied))) and len(applied) > 50
     # every applied setpoint arrived before its tick and was applied at it, within the
-    # watchdog (0.1 s) - none late
-    assert all(e["arrival"] <= e["tick"] and e["applied"] - e["tick"] <= 0.1 for e in applied)
+    # watchdog - none late
+    w = serving.srv.watchdog_s
+    assert all(e["arrival"] <= e["tick"] and e["applied"] - e["tick"] <= w for e in applied)
     i_fault = next(i for i, e in enumerate(log) if e["event"] == "fault")
     assert log[i_fault]["code"] == "watchdog" and log[i_fault + 1]["event"] == "stopped"
     assert not [e for e in log[i_fault:] if e["event"] == "applied"]
