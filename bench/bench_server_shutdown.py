@@ -32,12 +32,16 @@ from rrt_inhand.execution.execute import wait_until  # noqa: E402
 START = StartPose(1.5, (0.06, 0.01), (0.0, 0.06))
 
 
+WATCHDOG = "0.3"  # s; generous so that a starved client on a busy machine does not fault first
+
+
 def _server(backend: str) -> tuple[subprocess.Popen, int]:
     env = dict(os.environ)
     root = str(Path(ex.__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     proc = subprocess.Popen([sys.executable, "-m", "rrt_inhand.execution.server", "--backend",
-                             backend, "--port", "0"], stdout=subprocess.PIPE, text=True, env=env)
+                             backend, "--port", "0", "--watchdog", WATCHDOG],
+                            stdout=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()
     return proc, int(line.split()[2].rsplit(":", 1)[1])
 
@@ -119,11 +123,20 @@ def main() -> None:
     rows = []
     for backend, scenario in cases:
         for sig in (signal.SIGTERM, signal.SIGINT):
-            res = np.array([once(backend, sig, scenario) for _ in range(args.repeats)])
-            err, ext = res[:, 0] * 1e3, res[:, 1] * 1e3
+            res, failed = [], 0
+            for _ in range(args.repeats):
+                try:
+                    res.append(once(backend, sig, scenario))
+                except RuntimeError:  # the session faulted before the signal (busy machine)
+                    failed += 1
+            r = np.array(res).reshape(-1, 2) * 1e3
+            if not len(r):
+                rows.append((f"{backend} {signal.Signals(sig).name}", "-", f"{failed} failed"))
+                continue
             rows.append((f"{backend} {signal.Signals(sig).name}",
-                         f"{np.median(err):.2f} / {err.max():.2f}",
-                         f"{np.median(ext):.1f} / {ext.max():.1f}"))
+                         f"{np.median(r[:, 0]):.2f} / {r[:, 0].max():.2f}",
+                         f"{np.median(r[:, 1]):.1f} / {r[:, 1].max():.1f}"
+                         + (f" ({failed} runs faulted first)" if failed else "")))
     print(f"{'session, signal':<22}  {'to error ms (p50 / max)':<24}  to exit ms (p50 / max)")
     print(f"{'-' * 22}  {'-' * 24}  {'-' * 22}")
     for name, a, b in rows:
