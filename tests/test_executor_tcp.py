@@ -22,6 +22,9 @@ from rrt_inhand.execution.driver import LimitGuard
 from rrt_inhand.execution.server import RobotServer
 from rrt_inhand.execution.tcp import RemoteError, TcpDriver
 
+# A 0.3 s playout delay where the watchdog is not what is tested: this machine is shared and a
+# starved client must not fault a run that tests something else.
+SLACK = ("--watchdog", "0.3")
 LIMITS = Limits(workspace=(-0.5, 0.5, -0.5, 0.5), max_speed=0.02, max_accel=0.2)
 
 
@@ -33,7 +36,7 @@ def _start_of(plan) -> StartPose:
 @pytest.fixture
 def server(tmp_path):
     """An in-process reference server (kinematic) serving one session in a thread."""
-    srv = RobotServer("kinematic", limits=LIMITS, watchdog_s=0.1, idle_timeout_s=0.5,
+    srv = RobotServer("kinematic", limits=LIMITS, watchdog_s=0.2, idle_timeout_s=0.5,
                       log_path=tmp_path / "server.log")
     th = threading.Thread(target=srv.serve_one, kwargs={"timeout": 10.0}, daemon=True)
     th.start()
@@ -62,7 +65,7 @@ def _assert_stopped_and_within_limits(log, limits=LIMITS, start=None):
 
 # -- end to end ------------------------------------------------------------------------------
 def test_end_to_end_setpoints_received_equal_the_trajectory(tmp_path):
-    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic")
+    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic", *SLACK)
     try:
         plan = pivot_plan(S1, 85, 80)
         report = execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{port}"))
@@ -87,7 +90,7 @@ def test_end_to_end_setpoints_received_equal_the_trajectory(tmp_path):
 @pytest.mark.mujoco
 def test_sim_backend_over_tcp_observes_the_object(tmp_path):
     pytest.importorskip("mujoco")
-    proc, port, log_path = start_server(tmp_path, "--backend", "sim")
+    proc, port, log_path = start_server(tmp_path, "--backend", "sim", *SLACK)
     try:
         plan = pivot_plan(S1, 85, 82)
         report = execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{port}",

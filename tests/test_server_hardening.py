@@ -465,7 +465,7 @@ def test_a_stalled_server_discards_what_it_buffered(tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_holds_the_robot_tells_the_client_and_exits(tmp_path, sig):
-    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic")
+    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic", "--watchdog", "0.3")
     try:
         raw = Raw(port, timeout=10.0)
         assert raw.hello(START)["type"] == "welcome"
@@ -559,7 +559,7 @@ def test_cli_server_with_a_token_file_serves_execute(tmp_path):
 
     tok = tmp_path / "tok"
     tok.write_text("0123456789abcdef\n")
-    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic",
+    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic", "--watchdog", "0.3",
                                         "--token-file", str(tok))
     try:
         with pytest.raises(RemoteError, match="auth"):

@@ -44,6 +44,7 @@ import contextlib
 import hmac
 import json
 import math
+import queue
 import select
 import signal
 import socket
@@ -281,16 +282,15 @@ class _Session:
             raise _Fault("shutdown", "the server is shutting down; the robot is held")
         self._deadlines(now)
         self._ticks(now)
-        if self.phase == "ready" and now >= self.next_hb:
+        if self.phase != "hello" and now >= self.next_hb:  # nothing sent for heartbeat_s
             self._send(P.heartbeat(time.time(), self._state()))
-            self.next_hb = now + self.srv.heartbeat_s
         self._wait_and_read(self._timeout(now))
 
     def _timeout(self, now: float) -> float:
         wait = 0.002 if (self.started and self.backend.name == "sim") else 0.02
         if self.phase in ("streaming", "draining"):
             wait = min(wait, self._tick_time(self.seq + 1) - now)
-        if self.phase == "ready":
+        if self.phase != "hello":
             wait = min(wait, self.next_hb - now)
         return max(wait, 0.0)
 
@@ -332,6 +332,7 @@ class _Session:
 
     # -- I/O ---------------------------------------------------------------------------------
     def _send(self, msg: Mapping) -> None:
+        self.next_hb = time.monotonic() + self.srv.heartbeat_s
         self.out += P.encode(msg)
         self._flush()
         if len(self.out) > _MAX_OUT:
@@ -350,13 +351,11 @@ class _Session:
 
     def _wait_and_read(self, timeout: float) -> None:
         srv = self.srv
-        rlist = [self.conn, srv._sock, srv._wake_r]
+        rlist = [self.conn, srv._wake_r]
         try:
             r, w, _ = select.select(rlist, [self.conn] if self.out else [], [], timeout)
         except (OSError, ValueError) as exc:
             self._disconnected(f"select failed: {exc}")
-        if srv._sock in r:
-            srv._refuse_busy()
         if srv._wake_r in r:
             srv._drain_wake()
         if w:
@@ -560,6 +559,10 @@ class RobotServer:
         self._wake_w.setblocking(False)
         self._stop = threading.Event()
         self._done = threading.Condition()
+        self._lock = threading.Lock()
+        self._active = False  # a connection is being served (or handed over to be)
+        self._incoming: queue.Queue = queue.Queue()
+        self._acceptor: threading.Thread | None = None
         self.sessions = 0
         self.refused = 0
         self.last_outcome: str | None = None
@@ -578,6 +581,12 @@ class RobotServer:
 
     def close(self) -> None:
         self.shutdown()
+        if self._acceptor is not None:
+            self._acceptor.join(timeout=2.0)
+        while not self._incoming.empty():
+            conn, _ = self._incoming.get_nowait()
+            with contextlib.suppress(OSError):
+                conn.close()
         for s in (self._sock, self._wake_r, self._wake_w):
             with contextlib.suppress(OSError):
                 s.close()
@@ -595,28 +604,47 @@ class RobotServer:
     def serve_one(self, timeout: float | None = None) -> bool:
         """Wait up to ``timeout`` s (None: forever) for a client and serve it; True if one
         was served."""
+        self._start_acceptor()
         deadline = None if timeout is None else time.monotonic() + timeout
         while not self._stop.is_set():
-            wait = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+            wait = 0.05 if deadline is None else min(0.05, deadline - time.monotonic())
             if wait <= 0:
                 return False
             try:
-                r, _, _ = select.select([self._sock, self._wake_r], [], [], wait)
-            except (OSError, ValueError):
-                return False
-            if self._wake_r in r:
-                self._drain_wake()
-            if self._sock not in r:
+                conn, peer = self._incoming.get(timeout=wait)
+            except queue.Empty:
                 continue
-            try:
-                conn, peer = self._sock.accept()
-            except (BlockingIOError, InterruptedError):
-                continue
-            except OSError:
-                return False
             self._serve(conn, peer)
             return True
         return False
+
+    def _start_acceptor(self) -> None:
+        with self._lock:
+            if self._acceptor is None:
+                self._acceptor = threading.Thread(target=self._accept_loop, daemon=True,
+                                                  name="rrt-inhand-server-acceptor")
+                self._acceptor.start()
+
+    def _accept_loop(self) -> None:
+        """Accept clients: the first while idle is handed to :meth:`serve_one`, any other gets
+        ``error busy`` at once (even while a session is setting up its robot)."""
+        while not self._stop.is_set():
+            try:
+                r, _, _ = select.select([self._sock], [], [], 0.05)
+                if not r:
+                    continue
+                conn, peer = self._sock.accept()
+            except (BlockingIOError, InterruptedError):
+                continue
+            except (OSError, ValueError):
+                return
+            with self._lock:
+                hand_over = not self._active
+                self._active = True
+            if hand_over:
+                self._incoming.put((conn, peer))
+            else:
+                self._refuse_busy(conn, peer)
 
     def _serve(self, conn: socket.socket, peer) -> None:
         outcome = "internal"
@@ -630,6 +658,8 @@ class RobotServer:
             self._log.write("internal", error=traceback.format_exc(limit=8))
             outcome = "fault:internal"
         finally:
+            with self._lock:  # the robot is held: the next client may take over (it is
+                self._active = False  # served once this connection is closed)
             _linger_close(conn)
             with self._done:
                 self.last_outcome = outcome
@@ -641,11 +671,7 @@ class RobotServer:
             while self._wake_r.recv(64):
                 pass
 
-    def _refuse_busy(self) -> None:
-        try:
-            conn, peer = self._sock.accept()
-        except OSError:
-            return
+    def _refuse_busy(self, conn: socket.socket, peer) -> None:
         self.refused += 1
         self._log.write("busy", peer=[str(x) for x in peer[:2]])
         with contextlib.suppress(OSError):
