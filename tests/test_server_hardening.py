@@ -361,6 +361,44 @@ def test_a_second_client_gets_busy_at_once_and_the_first_keeps_control(serving):
     assert [e["event"] for e in serving.log()].count("busy") == 1
 
 
+def test_busy_is_at_once_even_while_the_first_session_sets_up_its_robot(serving,
+                                                                        monkeypatch):
+    entered, release = threading.Event(), threading.Event()
+    reset = _KinematicBackend.reset
+
+    def slow_reset(self, *a):
+        entered.set()
+        assert release.wait(10.0)
+        reset(self, *a)
+
+    monkeypatch.setattr(_KinematicBackend, "reset", slow_reset)
+    first = Raw(serving.port, timeout=10.0)
+    first.send(P.hello(START))
+    assert entered.wait(5.0)  # the server is inside the first hello (like a slow sim build)
+    second = Raw(serving.port)
+    msgs = second.all_until_closed()
+    second.close()
+    assert [m.get("code") for m in msgs] == ["busy"]
+    release.set()
+    assert first.recv()["type"] == "welcome"
+    first.close()
+    serving.wait(1)
+
+
+def test_a_client_may_reconnect_right_after_a_failed_session(serving):
+    raw = Raw(serving.port)
+    raw.send(_line(_hello(version=1)))
+    assert raw.recv()["code"] == "version"
+    raw.close()  # no wait for the server to finish its session: reconnect at once
+    again = Raw(serving.port)
+    assert again.hello(START)["type"] == "welcome"
+    again.send(P.stop())
+    assert again.all_until_closed()[-1]["type"] == "stopped"
+    again.close()
+    serving.wait(2)
+    assert serving.srv.refused == 0 and serving.srv.last_outcome == "stopped"
+
+
 def test_a_client_that_never_says_hello_is_dropped(tmp_path):
     s = Serving(tmp_path, idle_timeout_s=0.3)
     try:
