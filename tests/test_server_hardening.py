@@ -485,7 +485,7 @@ def test_a_stalled_server_discards_what_it_buffered(tmp_path):
                 drv.send(Setpoint(k, k * H, START.gripper_world))
                 if k == 40:
                     os.kill(proc.pid, signal.SIGSTOP)
-                if k == 100:  # 0.24 s later
+                if k == 150:  # 0.44 s later, beyond the 0.2 s watchdog
                     os.kill(proc.pid, signal.SIGCONT)
         assert info.value.code == "watchdog"
         drv.close()
@@ -495,7 +495,7 @@ def test_a_stalled_server_discards_what_it_buffered(tmp_path):
         assert proc.wait(timeout=10) == 0
     log = read_log(log_path)
     applied = [e for e in log if e["event"] == "applied"]
-    assert all(e["applied"] - e["tick"] <= 0.1 for e in applied)
+    assert all(e["applied"] - e["tick"] <= 0.2 for e in applied)
     assert all(e["arrival"] <= e["tick"] for e in applied)
     i_fault = next(i for i, e in enumerate(log) if e["event"] == "fault")
     assert not [e for e in log[i_fault:] if e["event"] == "applied"]

@@ -471,6 +471,7 @@ class _Session:
         st = self._state(True)
         self.log.write("stopped", reason=f"client:{reason}", p=list(st.p_world_gripper),
                        discarded=discarded)
+        self.srv._release(self.conn)
         self._send(P.stopped(reason, st))
         self._final_flush()
         raise _End("stopped")
@@ -488,6 +489,7 @@ class _Session:
                 p = list(self._state(True).p_world_gripper)
         self.log.write("stopped", reason=f"fault:{code}", p=p, discarded=len(self.queue))
         self.queue.clear()
+        self.srv._release(self.conn)  # held: a client reconnecting on the error is not busy
         with contextlib.suppress(Exception):
             self.out += P.encode(P.error(code, message))
             self._final_flush()
@@ -520,7 +522,7 @@ class RobotServer:
 
     def __init__(self, backend: str = "kinematic", *, host: str = "127.0.0.1", port: int = 0,
                  limits: Limits | None = None, rate_hz: float = 250.0,
-                 watchdog_s: float = 0.1, idle_timeout_s: float = 2.0,
+                 watchdog_s: float = 0.2, idle_timeout_s: float = 2.0,
                  heartbeat_s: float = 0.2, lead_tolerance_s: float = 0.15,
                  token: str | None = None, log_path: str | Path | None = None) -> None:
         if backend not in ("kinematic", "sim"):
@@ -560,7 +562,7 @@ class RobotServer:
         self._stop = threading.Event()
         self._done = threading.Condition()
         self._lock = threading.Lock()
-        self._active = False  # a connection is being served (or handed over to be)
+        self._active: socket.socket | None = None  # the connection that has the robot
         self._incoming: queue.Queue = queue.Queue()
         self._acceptor: threading.Thread | None = None
         self.sessions = 0
@@ -639,8 +641,9 @@ class RobotServer:
             except (OSError, ValueError):
                 return
             with self._lock:
-                hand_over = not self._active
-                self._active = True
+                hand_over = self._active is None
+                if hand_over:
+                    self._active = conn
             if hand_over:
                 self._incoming.put((conn, peer))
             else:
@@ -658,13 +661,19 @@ class RobotServer:
             self._log.write("internal", error=traceback.format_exc(limit=8))
             outcome = "fault:internal"
         finally:
-            with self._lock:  # the robot is held: the next client may take over (it is
-                self._active = False  # served once this connection is closed)
+            self._release(conn)
             _linger_close(conn)
             with self._done:
                 self.last_outcome = outcome
                 self.sessions += 1
                 self._done.notify_all()
+
+    def _release(self, conn: socket.socket) -> None:
+        """``conn``'s robot is held: the next client may take over (it is served once
+        ``conn`` is closed, within 0.2 s) instead of being refused busy."""
+        with self._lock:
+            if self._active is conn:
+                self._active = None
 
     def _drain_wake(self) -> None:
         with contextlib.suppress(OSError):
@@ -725,7 +734,7 @@ def _parser() -> argparse.ArgumentParser:
                     default=list(Limits().workspace), help="m")
     ap.add_argument("--max-start-offset", type=float, default=Limits.max_start_offset,
                     help="m")
-    ap.add_argument("--watchdog", type=float, default=0.1, help="s: playout delay; a setpoint "
+    ap.add_argument("--watchdog", type=float, default=0.2, help="s: playout delay; a setpoint "
                     "later than this after its slot stops the robot")
     ap.add_argument("--idle-timeout", type=float, default=2.0, help="s after the welcome "
                     "without a setpoint or stop before the session ends")
