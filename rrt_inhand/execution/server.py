@@ -276,12 +276,12 @@ class _Session:
 
     def _cycle(self) -> None:
         now = time.monotonic()
-        if self.started:
-            self.backend.advance(now)
         if self.srv._stop.is_set():
             raise _Fault("shutdown", "the server is shutting down; the robot is held")
         self._deadlines(now)
-        self._ticks(now)
+        self._ticks(now)  # each due tick first steps the physics up to it, then applies
+        if self.started:
+            self.backend.advance(now)
         if self.phase != "hello" and now >= self.next_hb:  # nothing sent for heartbeat_s
             self._send(P.heartbeat(time.time(), self._state()))
         self._wait_and_read(self._timeout(now))
@@ -310,6 +310,8 @@ class _Session:
         watchdog = self.srv.watchdog_s
         while self.phase in ("streaming", "draining"):
             if self.phase == "draining" and not self.queue:
+                if self.seq >= 0 and now < self._tick_time(self.seq) + self.period:
+                    return  # the robot is still moving to the last applied position
                 self._finish_stop(self.stop_reason)
             k = self.seq + 1
             due = self._tick_time(k)
