@@ -146,7 +146,7 @@ def test_client_stall_beyond_the_watchdog_stops_the_robot(server):
         drv.send(Setpoint(20, tr.t[20], tuple(tr.p[20]), tuple(tr.v[20])))
     assert info.value.code == "watchdog"
     drv.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     assert server.last_outcome == "fault:watchdog"
     assert [e["seq"] for e in _applied(log)] == list(range(20))
@@ -176,7 +176,7 @@ def test_setpoints_beyond_limits_are_rejected_and_never_applied(server, code):
         drv.wait_for_seq(bad.seq, timeout=1.0)
     assert info.value.code == code
     drv.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     # The bad setpoint arrives before the good ones' ticks (the 0.2 s playout delay): the
     # fault discards them too; nothing after the fault, and never the bad one, is applied.
@@ -210,7 +210,7 @@ def test_malformed_and_out_of_order_messages_end_the_session(server, lines, code
     assert err is not None and err["code"] == code and err["message"]
     assert raw.closed()
     raw.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     assert server.last_outcome == f"fault:{code}"
     log = read_log(server.log_path)
     _assert_stopped_and_within_limits(log)
@@ -270,7 +270,7 @@ def test_bursting_setpoints_ahead_of_time_is_rejected(server):
     err = raw.recv_until("error")
     assert err["code"] == "ahead_of_time"
     raw.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     # at most lead_tolerance_s (0.15 s) of trajectory, 0.004 s a setpoint, is applied first
     assert len(_applied(log)) <= 0.15 / 0.004 + 1
@@ -319,14 +319,14 @@ def test_execute_reports_a_stalled_client_as_a_fault_with_its_partial_report(ser
 
     def stall(progress):
         if progress.index == 30:
-            time.sleep(0.3)  # the executor itself stalls beyond the 0.1 s watchdog
+            time.sleep(0.3)  # the executor itself stalls beyond the 0.2 s watchdog
 
     with pytest.raises(RemoteError, match="watchdog") as info:
         execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{server.address[1]}"), progress=stall,
                 progress_every=1)
     rep = info.value.report
     assert rep.outcome == "fault" and "watchdog" in rep.reason and rep.setpoints_sent == 31
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     assert len(_applied(log)) == 31
     _assert_stopped_and_within_limits(log)

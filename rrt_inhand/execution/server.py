@@ -196,23 +196,56 @@ class _SimBackend:
 
 
 class _Log:
+    """JSON-lines event log written by a background thread, so that a slow disk never
+    stalls the control loop; :meth:`sync` waits until everything logged so far is written."""
+
     def __init__(self, path: str | Path | None) -> None:
         self._f = open(path, "a", encoding="utf-8") if path else None  # noqa: SIM115
-        self._lock = threading.Lock()
+        self._q: queue.Queue = queue.Queue()
+        self._thread = None
+        if self._f is not None:
+            self._thread = threading.Thread(target=self._writer, daemon=True,
+                                            name="rrt-inhand-server-log")
+            self._thread.start()
 
     def write(self, event: str, **fields) -> None:
-        if self._f is None:
-            return
-        rec = {"event": event, "wall": time.time(), **fields}
-        with self._lock:
-            self._f.write(json.dumps(rec) + "\n")
-            self._f.flush()
+        if self._f is not None:
+            self._q.put({"event": event, "wall": time.time(), **fields})
+
+    def _writer(self) -> None:
+        while True:
+            rec = self._q.get()
+            try:
+                if rec is None:
+                    return
+                lines = [json.dumps(rec)]
+                while True:  # batch what is queued into one write
+                    try:
+                        more = self._q.get_nowait()
+                    except queue.Empty:
+                        break
+                    if more is None:
+                        self._q.task_done()
+                        self._f.write("\n".join(lines) + "\n")
+                        self._f.flush()
+                        return
+                    lines.append(json.dumps(more))
+                    self._q.task_done()
+                self._f.write("\n".join(lines) + "\n")
+                self._f.flush()
+            finally:
+                self._q.task_done()
+
+    def sync(self) -> None:
+        if self._f is not None:
+            self._q.join()
 
     def close(self) -> None:
-        with self._lock:
-            if self._f is not None:
-                self._f.close()
-                self._f = None
+        if self._f is not None:
+            self._q.put(None)
+            self._thread.join(timeout=5.0)
+            self._f.close()
+            self._f = None
 
 
 class _Fault(Exception):
@@ -665,6 +698,7 @@ class RobotServer:
         finally:
             self._release(conn)
             _linger_close(conn)
+            self._log.sync()  # the session's events are on disk before it counts as ended
             with self._done:
                 self.last_outcome = outcome
                 self.sessions += 1
