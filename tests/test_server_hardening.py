@@ -469,6 +469,45 @@ def test_a_stalled_client_faults_and_its_late_setpoints_are_never_applied(servin
     assert not [e for e in log[i_fault:] if e["event"] == "applied"]
 
 
+def test_a_client_that_stops_reading_is_dropped(serving, monkeypatch):
+    import socket
+
+    import rrt_inhand.execution.server as server_mod
+
+    monkeypatch.setattr(server_mod, "_MAX_OUT", 2000)  # bytes unsent before the drop
+    monkeypatch.setattr(server_mod, "_SNDBUF", 4096)  # small kernel buffers: a quick test
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+    sock.settimeout(5.0)
+    sock.connect(("127.0.0.1", serving.port))
+    sock.sendall(P.encode(P.hello(START)))
+    done = threading.Event()
+
+    def stream():  # keeps streaming (holding still), never reads
+        import time
+
+        t0 = time.perf_counter()
+        for k in range(5000):
+            if done.is_set():
+                return
+            wait_until(t0 + k * H)
+            try:
+                sock.sendall(P.encode(P.setpoint(Setpoint(k, k * H, START.gripper_world))))
+            except OSError:
+                return
+
+    th = threading.Thread(target=stream, daemon=True)
+    th.start()
+    try:
+        serving.wait(1)
+    finally:
+        done.set()
+        th.join(timeout=5)
+        sock.close()
+    fault = next(e for e in serving.log() if e["event"] == "fault")
+    assert fault["code"] == "watchdog" and "stopped reading" in fault["message"], fault
+
+
 def test_a_stalled_server_discards_what_it_buffered(tmp_path):
     # the other half of the SIGSTOP report: the SERVER stops and continues; what it finds
     # buffered is late and must not be applied

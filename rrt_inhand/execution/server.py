@@ -72,6 +72,7 @@ from rrt_inhand.execution.driver import (
 __all__ = ["RobotServer", "main"]
 
 _MAX_OUT = 1 << 18  # bytes queued for a client that does not read before it is dropped
+_SNDBUF = 1 << 16  # bytes of kernel send buffer per client: states are not queued for seconds
 
 
 class _KinematicBackend:
@@ -690,6 +691,7 @@ class RobotServer:
             conn.setblocking(False)
             with contextlib.suppress(OSError):
                 conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _SNDBUF)
             self._log.write("session", peer=[str(x) for x in peer[:2]])
             outcome = _Session(self, conn).run()
         except Exception:  # noqa: BLE001 - the server keeps serving whatever happened
