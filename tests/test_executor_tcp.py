@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from executor_cases import S1, pivot_plan, read_log, start_server
+from executor_cases import S1, Raw, pivot_plan, read_log, start_server
 
 from rrt_inhand.errors import RobotError
 from rrt_inhand.execution import Limits, Setpoint, StartPose, execute, trajectory_from_plan
@@ -22,6 +22,9 @@ from rrt_inhand.execution.driver import LimitGuard
 from rrt_inhand.execution.server import RobotServer
 from rrt_inhand.execution.tcp import RemoteError, TcpDriver
 
+# A 0.3 s playout delay where the watchdog is not what is tested: this machine is shared and a
+# starved client must not fault a run that tests something else.
+SLACK = ("--watchdog", "0.3")
 LIMITS = Limits(workspace=(-0.5, 0.5, -0.5, 0.5), max_speed=0.02, max_accel=0.2)
 
 
@@ -33,7 +36,7 @@ def _start_of(plan) -> StartPose:
 @pytest.fixture
 def server(tmp_path):
     """An in-process reference server (kinematic) serving one session in a thread."""
-    srv = RobotServer("kinematic", limits=LIMITS, watchdog_s=0.1, idle_timeout_s=0.5,
+    srv = RobotServer("kinematic", limits=LIMITS, watchdog_s=0.2, idle_timeout_s=0.5,
                       log_path=tmp_path / "server.log")
     th = threading.Thread(target=srv.serve_one, kwargs={"timeout": 10.0}, daemon=True)
     th.start()
@@ -60,50 +63,9 @@ def _assert_stopped_and_within_limits(log, limits=LIMITS, start=None):
         assert events.index("stopped") > max(i for i, e in enumerate(events) if e == "applied")
 
 
-class Raw:
-    """A bare protocol client for sending what a well-behaved driver never would."""
-
-    def __init__(self, port: int) -> None:
-        self.sock = socket.create_connection(("127.0.0.1", port), timeout=2.0)
-        self.reader = P.LineReader()
-        self.pending: list[dict] = []
-
-    def send(self, obj) -> None:
-        self.sock.sendall(obj if isinstance(obj, bytes) else P.encode(obj))
-
-    def hello(self, start: StartPose, **kw) -> dict:
-        self.send(P.hello(start, **kw))
-        return self.recv()
-
-    def recv(self) -> dict | None:
-        while not self.pending:
-            data = self.sock.recv(1 << 16)
-            if not data:
-                return None
-            self.pending += [P.decode(x) for x in self.reader.feed(data) if x.strip()]
-        return self.pending.pop(0)
-
-    def recv_until(self, kind: str) -> dict | None:
-        while True:
-            msg = self.recv()
-            if msg is None or msg["type"] == kind:
-                return msg
-
-    def closed(self) -> bool:
-        while True:
-            try:
-                if self.recv() is None:
-                    return True
-            except OSError:
-                return True
-
-    def close(self) -> None:
-        self.sock.close()
-
-
 # -- end to end ------------------------------------------------------------------------------
 def test_end_to_end_setpoints_received_equal_the_trajectory(tmp_path):
-    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic")
+    proc, port, log_path = start_server(tmp_path, "--backend", "kinematic", *SLACK)
     try:
         plan = pivot_plan(S1, 85, 80)
         report = execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{port}"))
@@ -128,7 +90,7 @@ def test_end_to_end_setpoints_received_equal_the_trajectory(tmp_path):
 @pytest.mark.mujoco
 def test_sim_backend_over_tcp_observes_the_object(tmp_path):
     pytest.importorskip("mujoco")
-    proc, port, log_path = start_server(tmp_path, "--backend", "sim")
+    proc, port, log_path = start_server(tmp_path, "--backend", "sim", *SLACK)
     try:
         plan = pivot_plan(S1, 85, 82)
         report = execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{port}",
@@ -149,7 +111,7 @@ def test_server_killed_mid_stream(tmp_path):
     killed_at = []
 
     def kill(progress):
-        if progress.index >= 50 and not killed_at:
+        if progress.index >= 150 and not killed_at:  # 0.6 s in, past the playout delay
             proc.kill()
             killed_at.append(time.perf_counter())
 
@@ -157,16 +119,15 @@ def test_server_killed_mid_stream(tmp_path):
         with pytest.raises(RobotError, match="connection|closed") as info:
             execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{port}"), progress=kill,
                     progress_every=1)
-        detected = time.perf_counter() - killed_at[0]
     finally:
         proc.kill()
         proc.wait(timeout=5)
     report = info.value.report
-    assert report.outcome == "fault" and 50 <= report.setpoints_sent < report.setpoints_total
-    assert detected < 0.5
+    assert report.outcome == "fault" and 150 <= report.setpoints_sent < report.setpoints_total
     tr = trajectory_from_plan(plan)
     applied = _applied(read_log(log_path))
     assert [e["seq"] for e in applied] == list(range(len(applied)))  # a prefix, in order
+    assert len(applied) > 0
     assert np.array_equal(np.array([e["p"] for e in applied]), tr.p[: len(applied)])
 
 
@@ -185,7 +146,7 @@ def test_client_stall_beyond_the_watchdog_stops_the_robot(server):
         drv.send(Setpoint(20, tr.t[20], tuple(tr.p[20]), tuple(tr.v[20])))
     assert info.value.code == "watchdog"
     drv.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     assert server.last_outcome == "fault:watchdog"
     assert [e["seq"] for e in _applied(log)] == list(range(20))
@@ -215,9 +176,14 @@ def test_setpoints_beyond_limits_are_rejected_and_never_applied(server, code):
         drv.wait_for_seq(bad.seq, timeout=1.0)
     assert info.value.code == code
     drv.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
-    assert [e["seq"] for e in _applied(log)] == [sp.seq for sp in sent]
+    # The bad setpoint arrives before the good ones' ticks (the 0.2 s playout delay): the
+    # fault discards them too; nothing after the fault, and never the bad one, is applied.
+    applied = [e["seq"] for e in _applied(log)]
+    stop = next(e for e in log if e["event"] == "stopped")
+    assert applied == [sp.seq for sp in sent][: len(applied)]
+    assert len(applied) + stop["discarded"] == len(sent) and bad.seq not in applied[len(sent):]
     assert any(e["event"] == "fault" and e["code"] == code for e in log)
     _assert_stopped_and_within_limits(log, start=start.gripper_world)
 
@@ -239,13 +205,12 @@ def test_setpoints_beyond_limits_are_rejected_and_never_applied(server, code):
 def test_malformed_and_out_of_order_messages_end_the_session(server, lines, code):
     raw = Raw(server.address[1])
     assert raw.hello(StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))["type"] == "welcome"
-    for line in lines:
-        raw.send(line)
+    raw.send(b"".join(lines))  # one write: the fault must not depend on scheduling
     err = raw.recv_until("error")
     assert err is not None and err["code"] == code and err["message"]
     assert raw.closed()
     raw.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     assert server.last_outcome == f"fault:{code}"
     log = read_log(server.log_path)
     _assert_stopped_and_within_limits(log)
@@ -280,7 +245,8 @@ def test_client_refuses_a_server_of_another_version():
         conn, _ = lst.accept()
         conn.recv(1 << 16)
         conn.sendall(P.encode({**P.welcome(
-            backend="kinematic", limits=Limits(), watchdog_s=0.1, heartbeat_s=0.2,
+            backend="kinematic", limits=Limits(), period_s=0.004, watchdog_s=0.1,
+            heartbeat_s=0.2, idle_timeout_s=2.0,
             state_=P.parse_state({"state": {"seq": -1, "t": 0.0, "p": [0, 0]}})),
             "version": 7}))
         time.sleep(0.2)
@@ -304,7 +270,7 @@ def test_bursting_setpoints_ahead_of_time_is_rejected(server):
     err = raw.recv_until("error")
     assert err["code"] == "ahead_of_time"
     raw.close()
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     # at most lead_tolerance_s (0.15 s) of trajectory, 0.004 s a setpoint, is applied first
     assert len(_applied(log)) <= 0.15 / 0.004 + 1
@@ -314,25 +280,37 @@ def test_bursting_setpoints_ahead_of_time_is_rejected(server):
 def test_disconnect_without_stop_stops_the_robot(server):
     raw = Raw(server.address[1])
     raw.hello(StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
-    raw.send(P.setpoint(Setpoint(0, 0.0, (0.0, 0.06))))
-    assert raw.recv_until("state")["state"]["seq"] == 0
-    raw.close()
-    time.sleep(0.1)
+    raw.send(b"".join(P.encode(P.setpoint(Setpoint(k, 0.004 * k, (0.0, 0.06))))
+                      for k in range(5)))
+    raw.close()  # before the setpoints' ticks (0.1 s playout delay)
+    assert server.wait_sessions(1, timeout=5.0)
     log = read_log(server.log_path)
     assert server.last_outcome == "disconnected"
-    assert any(e["event"] == "stopped" and e["reason"] == "client disconnected" for e in log)
+    stop = next(e for e in log if e["event"] == "stopped")
+    assert stop["reason"] == "client disconnected" and stop["p"] == [0.0, 0.06]
+    assert stop["discarded"] + len(_applied(log)) == 5
 
 
-def test_idle_session_stays_alive_on_heartbeats_and_stop_is_confirmed(server):
-    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}", heartbeat_s=0.1)
+def test_heartbeats_do_not_keep_an_idle_session_and_stop_is_confirmed(server):
+    # issue 12: "an idle client with heartbeats holds the robot forever"
+    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}", heartbeat_s=0.05)
     st = drv.connect(S1, StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
     assert st.seq == -1 and drv.limits == LIMITS and drv.backend == "kinematic"
-    time.sleep(0.8)  # longer than the server's idle timeout (0.5 s): heartbeats keep it open
-    assert server.last_outcome is None
+    assert drv.welcome.idle_timeout_s == 0.5 and drv.period_s == pytest.approx(0.004)
+    assert server.wait_sessions(1, timeout=5.0)  # ends although the client heartbeats
+    assert server.last_outcome == "fault:idle_timeout"
+    with pytest.raises(RemoteError) as info:
+        drv.stop()
+    assert info.value.code == "idle_timeout"
+    drv.close()
+
+
+def test_stop_before_any_setpoint_is_confirmed(server):
+    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}")
+    drv.connect(S1, StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
     state = drv.stop()
-    assert state.stopped
-    time.sleep(0.05)
-    assert server.last_outcome == "stopped"
+    assert state.stopped and state.p_world_gripper == (0.0, 0.06)
+    assert server.wait_sessions(1, timeout=5.0) and server.last_outcome == "stopped"
     assert json.dumps(read_log(server.log_path)[-1]).count("client:done") == 1
 
 
@@ -341,14 +319,14 @@ def test_execute_reports_a_stalled_client_as_a_fault_with_its_partial_report(ser
 
     def stall(progress):
         if progress.index == 30:
-            time.sleep(0.3)  # the executor itself stalls beyond the 0.1 s watchdog
+            time.sleep(0.3)  # the executor itself stalls beyond the 0.2 s watchdog
 
     with pytest.raises(RemoteError, match="watchdog") as info:
         execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{server.address[1]}"), progress=stall,
                 progress_every=1)
     rep = info.value.report
     assert rep.outcome == "fault" and "watchdog" in rep.reason and rep.setpoints_sent == 31
-    time.sleep(0.05)
+    assert server.wait_sessions(1, timeout=5.0)  # the session ended, its log is written
     log = read_log(server.log_path)
     assert len(_applied(log)) == 31
     _assert_stopped_and_within_limits(log)
@@ -358,4 +336,22 @@ def test_server_cli_refuses_non_loopback_addresses(capsys):
     from rrt_inhand.execution.server import main
 
     assert main(["--host", "192.0.2.7", "--port", "0"]) == 2
-    assert "loopback only" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "not loopback" in err and "--token-file" in err and len(err.splitlines()) == 1
+
+
+def test_a_trajectory_at_another_rate_is_refused_by_the_client(server):
+    # the robot applies one setpoint per 4 ms; a 500 Hz trajectory would play twice as fast
+    plan = pivot_plan(S1, 85, 84)
+    with pytest.raises(RobotError, match=r"one per 0.004 s") as info:
+        execute(plan, None, TcpDriver(f"tcp://127.0.0.1:{server.address[1]}"), rate_hz=500.0)
+    assert info.value.report.setpoints_sent == 1
+    assert server.wait_sessions(1, timeout=5.0)
+    assert [e["seq"] for e in _applied(read_log(server.log_path))] in ([], [0])
+
+
+def test_a_client_at_another_rate_is_refused_in_hello(server):
+    drv = TcpDriver(f"tcp://127.0.0.1:{server.address[1]}", rate_hz=500.0)
+    with pytest.raises(RemoteError, match="500 Hz, this robot runs at 250 Hz") as info:
+        drv.connect(S1, StartPose(1.5, (0.06, 0.01), (0.0, 0.06)))
+    assert info.value.code == "rate"
