@@ -41,7 +41,7 @@ from rrt_inhand.errors import (
 
 # command modules, in the order of ``--help``
 COMMANDS = ("scenarios", "cone", "modes", "plan", "show", "view", "figure", "execute",
-            "robot_server", "reproduce")
+            "robot_server", "reproduce", "campaign")
 
 
 def build_parser() -> Parser:

@@ -1,0 +1,448 @@
+"""Monte Carlo campaigns: execute one plan on the simulated robot over its uncertainty box.
+
+``run_campaign(plan_dict, out_dir, CampaignConfig(draws=N, engine="local"|"dask", ...))``
+draws the true parameters of the plan's scenario from its uncertainty box
+(:func:`contact_modes.cones.uncertainty_dims`, :func:`contact_modes.cones.param_batch`): first
+the ``2^D`` vertices (in :func:`contact_modes.cones.box_vertices` order), then uniform draws,
+executes the plan on the MuJoCo robot for each and writes
+
+- ``draws.parquet`` (``draws.csv`` without pyarrow): one row per draw (:data:`ROW_DOC`);
+- ``summary.json``: engine, draws, success rate, counts by outcome, wall time, draws/s,
+  package versions, whether the run was interrupted;
+- ``success_box.png``: success over the box, one panel per pair of box dimensions.
+
+Draw ``i`` depends only on ``(seed, i)``: its generator is child ``i`` of
+``numpy.random.SeedSequence(seed).spawn(draws)`` (child ``i`` is the same for any ``draws``), so
+the rows are identical for either engine, any worker count and any completion order. Workers
+get only plain dicts (the plan JSON dict and one draw's parameters) and rebuild the scenario and
+the MuJoCo model themselves.
+
+Finished rows are appended to ``draws.partial.jsonl`` as they arrive; a ``KeyboardInterrupt``
+(Ctrl-C) cancels the pending draws (and, for the dask engine, shuts the cluster down) and the
+finished rows are written as on a complete run, with ``"interrupted": true`` in the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from contact_modes.cones import box_vertices, param_batch, uncertainty_dims
+from rrt_inhand.errors import RobotError, UsageError
+from rrt_inhand.formats.files import atomic_write
+from rrt_inhand.formats.scenario import scenario_from_dict
+
+__all__ = [
+    "ENGINES",
+    "MAX_DRAWS",
+    "MAX_WORKERS",
+    "CampaignConfig",
+    "DrawSpec",
+    "draw_specs",
+    "read_rows",
+    "run_campaign",
+    "run_draw",
+    "sim_parameters",
+]
+
+ENGINES = ("local", "dask")
+MAX_DRAWS = 1_000_000
+MAX_WORKERS = 64
+ROBOTS = ("sim",)
+
+ROW_DOC = {
+    "draw": "draw index (0 .. draws-1; the first 2^D are the box vertices)",
+    "kind": "'vertex' or 'uniform'",
+    "seed": "first 32-bit word of the draw's SeedSequence state (reproduces its draw)",
+    "z.<key>[<i>]": "box coordinate in [-1, 1] of each uncertain parameter component",
+    "true.<key>[<i>]": "the simulated (true) value of that component (SI: m, kg, -)",
+    "outcome": "the executor's outcome (success, mode_broken, fault, ...; 'error' if the draw "
+               "raised something else)",
+    "reason": "the executor's reason (one line)",
+    "contact_slip_m": "largest slip of an environment contact against the plan (m)",
+    "separation_m": "largest gap of an environment contact (m, > 0 apart)",
+    "angle_error_deg": "final object angle minus the planned one (deg)",
+    "in_hand_slip_x_m, in_hand_slip_y_m": "measured in-hand slip of the grasp, object frame (m)",
+    "in_hand_slip_error_m": "|measured - planned in-hand slip| (m)",
+    "setpoints_sent": "setpoints streamed before the end or the stop",
+}
+
+Progress = Callable[[int, int, str], None]
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """What to run: ``draws`` (1 .. MAX_DRAWS), ``engine`` ("local" in-process or "dask"),
+    ``workers`` (dask LocalCluster worker processes, 1 thread each; 1 .. MAX_WORKERS),
+    ``scheduler`` (address of a running dask scheduler, e.g. ``tcp://10.0.0.5:8786``; then no
+    LocalCluster is started), ``seed`` (0 .. 2^32-1), ``robot`` ("sim")."""
+
+    draws: int
+    engine: str = "local"
+    workers: int = 1
+    scheduler: str | None = None
+    seed: int = 0
+    robot: str = "sim"
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.draws, int) and 1 <= self.draws <= MAX_DRAWS):
+            raise UsageError(f"draws must be a whole number in [1, {MAX_DRAWS}], got {self.draws!r}")
+        if self.engine not in ENGINES:
+            raise UsageError(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        if not (isinstance(self.workers, int) and 1 <= self.workers <= MAX_WORKERS):
+            raise UsageError(f"workers must be in [1, {MAX_WORKERS}], got {self.workers!r}")
+        if self.scheduler is not None and self.engine != "dask":
+            raise UsageError("a scheduler address needs engine 'dask'")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**32):
+            raise UsageError(f"seed must be in [0, 2^32 - 1], got {self.seed!r}")
+        if self.robot not in ROBOTS:
+            raise UsageError(f"robot must be one of {ROBOTS}, got {self.robot!r}")
+
+
+@dataclass(frozen=True)
+class DrawSpec:
+    """One draw: its index, kind, box coordinates ``z`` (each in [-1, 1]) and seed word."""
+
+    index: int
+    kind: str
+    z: tuple[float, ...]
+    seed: int
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("vertex", "uniform"):
+            raise ValueError(f"DrawSpec.kind must be 'vertex' or 'uniform', got {self.kind!r}")
+        if any(not (-1.0 <= v <= 1.0) for v in self.z):
+            raise ValueError(f"DrawSpec.z must lie in [-1, 1], got {self.z}")
+
+    def to_dict(self) -> dict:
+        return {"index": self.index, "kind": self.kind, "z": list(self.z), "seed": self.seed}
+
+
+def dim_names(scenario: Mapping) -> list[str]:
+    """``"<key>[<i>]"`` for every dimension of the scenario dict's uncertainty box."""
+    return [f"{d.key}[{d.index}]" for d in uncertainty_dims(scenario_from_dict(scenario))]
+
+
+def draw_specs(n_dims: int, draws: int, seed: int) -> list[DrawSpec]:
+    """The campaign's draws: the ``2^n_dims`` box vertices first, then uniform draws, each
+    from its own child of ``SeedSequence(seed).spawn(draws)``."""
+    children = np.random.SeedSequence(seed).spawn(draws)
+    verts = box_vertices(n_dims) if n_dims > 0 else np.zeros((0, 0))
+    out = []
+    for i, ss in enumerate(children):
+        word = int(ss.generate_state(1)[0])
+        if i < verts.shape[0]:
+            out.append(DrawSpec(i, "vertex", tuple(float(v) for v in verts[i]), word))
+        else:
+            z = np.random.default_rng(ss).uniform(-1.0, 1.0, n_dims)
+            out.append(DrawSpec(i, "uniform", tuple(float(v) for v in z), word))
+    return out
+
+
+def sim_parameters(scenario: Mapping, start_grasp, z) -> tuple[dict, dict, dict]:
+    """The true parameters at box coordinates ``z`` of the plan's scenario dict:
+    (SimOptions keyword arguments, the true scenario dict for the simulator, the true value of
+    every box component by :func:`dim_names`). Grasp offsets are added to ``start_grasp`` (the
+    plan's start grasp estimate, object frame, m); vertex and grip-force uncertainty change the
+    scenario handed to the simulator."""
+    scn = scenario_from_dict(scenario)
+    dims = uncertainty_dims(scn)
+    pb = param_batch(scn, np.asarray(z, dtype=float).reshape(1, len(dims)))
+    names = dim_names(scenario)
+    grasp = np.asarray(start_grasp, dtype=float) + pb.grasp_off[0]
+    options: dict = {"true_grasp": (float(grasp[0]), float(grasp[1])),
+                     "true_com": (float(pb.com[0, 0]), float(pb.com[0, 1])),
+                     "true_mass": float(pb.mass[0])}
+    friction = {s.name: float(pb.surf_mu[0, k]) for k, s in enumerate(scn.surfaces)}
+    friction.update({c.name: float(pb.corner_mu[0, k]) for k, c in enumerate(scn.corners)})
+    true_scn = json.loads(json.dumps(scenario))
+    values: dict = {}
+    for j, d in enumerate(dims):
+        dz = float(z[j]) * d.half_width
+        if d.key == "grasp.position":
+            values[names[j]] = float(grasp[d.index])
+        elif d.key == "object.com":
+            values[names[j]] = float(pb.com[0, d.index])
+        elif d.key == "object.mass":
+            values[names[j]] = float(pb.mass[0])
+        elif d.key == "grasp.friction":
+            friction["grasp"] = max(scn.grasp.friction + dz, 0.0)
+            values[names[j]] = friction["grasp"]
+        elif d.key == "grasp.force":
+            true_scn["grasp"]["force"] = max(scn.grasp.force + dz, 1e-9)
+            values[names[j]] = true_scn["grasp"]["force"]
+        elif d.key.startswith("object.vertices."):
+            v = int(d.key.split(".")[2])
+            true_scn["object"]["vertices"][v][d.index] = float(pb.verts[0, v, d.index])
+            values[names[j]] = float(pb.verts[0, v, d.index])
+        elif d.key.startswith(("surfaces.", "corners.")):
+            values[names[j]] = friction[d.key.split(".")[1]]
+        else:  # pragma: no cover - param_batch knows no other keys either
+            raise UsageError(f"uncertainty.{d.key}: the campaign cannot simulate this parameter")
+    options["true_friction"] = friction
+    return options, true_scn, values
+
+
+def _opt(v, scale: float = 1.0):
+    return None if v is None or not math.isfinite(v) else float(v) * scale
+
+
+def _row(spec: DrawSpec, names: list[str], values: dict, report, outcome: str,
+         reason: str) -> dict:
+    row: dict = {"draw": spec.index, "kind": spec.kind, "seed": spec.seed}
+    for name, zj in zip(names, spec.z, strict=True):
+        row[f"z.{name}"] = zj
+    for name in names:
+        row[f"true.{name}"] = values.get(name)
+    row["outcome"] = outcome
+    row["reason"] = reason.splitlines()[0] if reason else ""
+    r = report
+    row["contact_slip_m"] = _opt(getattr(r, "max_slip", None))
+    row["separation_m"] = _opt(getattr(r, "max_gap", None))
+    row["angle_error_deg"] = _opt(getattr(r, "angle_error", None), 180.0 / math.pi)
+    slip = getattr(r, "in_hand_slip", None)
+    planned = getattr(r, "planned_in_hand_slip", None)
+    row["in_hand_slip_x_m"] = None if slip is None else float(slip[0])
+    row["in_hand_slip_y_m"] = None if slip is None else float(slip[1])
+    row["in_hand_slip_error_m"] = (None if slip is None or planned is None else
+                                   float(math.dist(slip, planned)))
+    row["setpoints_sent"] = int(getattr(r, "setpoints_sent", 0) or 0)
+    return row
+
+
+def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
+    """Execute the plan dict ``plan`` for one draw (:meth:`DrawSpec.to_dict`) on a freshly
+    built simulated robot; the row (:data:`ROW_DOC`). Plain dicts in and out: this is what
+    a dask worker runs."""
+    from rrt_inhand.execution import execute, open_driver
+
+    spec = DrawSpec(int(draw["index"]), str(draw["kind"]), tuple(draw["z"]), int(draw["seed"]))
+    scenario = plan["scenario"]
+    names = dim_names(scenario)
+    options, true_scn, values = sim_parameters(scenario, plan["start"]["grasp"], spec.z)
+    if robot != "sim":
+        raise UsageError(f"robot must be 'sim', got {robot!r}")
+    driver = open_driver("sim", **options)
+    try:
+        report = execute(plan, true_scn, driver)
+        return _row(spec, names, values, report, str(report.outcome), report.reason)
+    except RobotError as exc:
+        rep = getattr(exc, "report", None)
+        return _row(spec, names, values, rep, "fault", str(exc))
+    except (ValueError, ArithmeticError, LookupError) as exc:  # a bug or a bad draw: keep going
+        return _row(spec, names, values, None, "error", f"{type(exc).__name__}: {exc}")
+    finally:
+        driver.close()
+
+
+# ------------------------------------------------------------------------------------------
+# engines: iterators of finished rows, in completion order
+# ------------------------------------------------------------------------------------------
+
+def _local(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig) -> Iterator[dict]:
+    for s in specs:
+        yield run_draw(plan, s.to_dict(), cfg.robot)
+
+
+def _dask(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig,
+          info: dict) -> Iterator[dict]:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise UsageError("engine 'dask' needs dask[distributed] (pip install "
+                         "'rrt-inhand[campaign]')") from None
+    import logging
+
+    t0 = time.perf_counter()
+    cluster = None
+    futures: list = []
+    client = None
+    try:
+        if cfg.scheduler is None:
+            cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None,
+                                   silence_logs=logging.ERROR)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(cfg.scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise UsageError(f"--scheduler {cfg.scheduler!r}: cannot connect ({exc})") from None
+        info["workers"] = len(client.scheduler_info().get("workers", {}))
+        info["startup_s"] = time.perf_counter() - t0
+        plan_f = client.scatter(plan, broadcast=True)
+        futures = [client.submit(run_draw, plan_f, s.to_dict(), cfg.robot, pure=False,
+                                 key=f"campaign-draw-{cfg.seed}-{s.index}-{os.getpid()}")
+                   for s in specs]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        if client is not None:
+            if futures:
+                client.cancel(futures)
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ------------------------------------------------------------------------------------------
+# outputs
+# ------------------------------------------------------------------------------------------
+
+def _versions() -> dict:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for pkg in ("rrt-inhand", "numpy", "mujoco", "dask", "distributed", "pyarrow", "matplotlib"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _write_rows(out: Path, rows: list[dict]) -> Path:
+    """``draws.parquet`` (pyarrow) or ``draws.csv``; the file written."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        pa = None
+    if pa is not None:
+        path = out / "draws.parquet"
+        tmp = out / ".draws.parquet.tmp"
+        table = pa.Table.from_pylist(rows) if rows else pa.table({"draw": pa.array([], pa.int64())})
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+        return path
+    import csv
+    import io
+
+    path = out / "draws.csv"
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    atomic_write(path, buf.getvalue())
+    return path
+
+
+def read_rows(out_dir: str | Path) -> list[dict]:
+    """The rows of a campaign's ``draws.parquet`` (or ``draws.csv``, values as strings)."""
+    out = Path(out_dir)
+    if (out / "draws.parquet").exists():
+        import pyarrow.parquet as pq
+
+        return pq.read_table(out / "draws.parquet").to_pylist()
+    import csv
+
+    with open(out / "draws.csv", newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse an output directory that is a file or already holds a campaign."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} exists and is not a directory")
+    for name in ("draws.parquet", "draws.csv", "summary.json", "draws.partial.jsonl"):
+        if (out / name).exists():
+            raise UsageError(f"--out {str(out)!r} already holds a campaign ({name}); "
+                             "choose a new directory")
+    parent = out if out.exists() else out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"--out {str(out)!r}: {str(parent)!r} is not writable")
+
+
+def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
+                 progress: Progress | None = None) -> dict:
+    """Run the campaign of ``plan`` (the plan JSON dict) and write ``out_dir``; the summary
+    (also ``summary.json``). Ctrl-C stops it early and keeps the finished rows."""
+    from rrt_inhand.formats.plan import plan_from_dict
+
+    plan = plan_from_dict(plan).to_dict()  # validated; plain JSON types only
+    out = Path(out_dir)
+    check_out_dir(out)
+    names = dim_names(plan["scenario"])
+    specs = draw_specs(len(names), cfg.draws, cfg.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    journal = out / "draws.partial.jsonl"
+    info: dict = {"workers": 1 if cfg.engine == "local" else cfg.workers}
+    rows: list[dict] = []
+    counts: dict[str, int] = {}
+    interrupted = False
+    cb = progress or (lambda i, n, detail="": None)
+    t0 = time.perf_counter()
+    cb(0, cfg.draws, "starting")
+    rows_iter = _local(plan, specs, cfg) if cfg.engine == "local" else _dask(plan, specs, cfg, info)
+    try:
+        with open(journal, "a", encoding="utf-8") as fh:
+            for row in rows_iter:
+                rows.append(row)
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
+                dt = time.perf_counter() - t0
+                rate = len(rows) / dt if dt > 0 else 0.0
+                eta = (cfg.draws - len(rows)) / rate if rate > 0 else math.inf
+                cb(len(rows), cfg.draws, f"{_bar(len(rows), cfg.draws)} success "
+                   f"{counts.get('success', 0)}/{len(rows)}  {rate:.2f} draws/s  eta {eta:.0f} s")
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        close = getattr(rows_iter, "close", None)
+        if close is not None:
+            close()
+    wall = time.perf_counter() - t0
+    rows.sort(key=lambda r: r["draw"])
+    rows_file = _write_rows(out, rows)
+    summary = {
+        "engine": cfg.engine, "workers": info.get("workers"), "scheduler": cfg.scheduler,
+        "robot": cfg.robot, "seed": cfg.seed, "draws": len(rows), "draws_requested": cfg.draws,
+        "interrupted": interrupted,
+        "success_rate": (counts.get("success", 0) / len(rows)) if rows else None,
+        "counts": dict(sorted(counts.items())),
+        "vertex_draws": sum(1 for r in rows if r["kind"] == "vertex"),
+        "box": {n: hw for n, hw in zip(names, _half_widths(plan["scenario"]), strict=True)},
+        "wall_time_s": wall, "draws_per_s": len(rows) / wall if wall > 0 else None,
+        "startup_s": info.get("startup_s", 0.0),
+        "plan_robust": bool(plan.get("robust")), "scenario": plan["scenario"].get("name"),
+        "rows_file": rows_file.name, "versions": _versions(),
+    }
+    figure = _figure(out, rows, names)
+    summary["figure"] = figure
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    journal.unlink(missing_ok=True)
+    return summary
+
+
+def _half_widths(scenario: Mapping) -> list[float]:
+    return [d.half_width for d in uncertainty_dims(scenario_from_dict(scenario))]
+
+
+def _bar(i: int, n: int, width: int = 20) -> str:
+    k = int(width * i / n) if n else width
+    return "[" + "#" * k + "." * (width - k) + "]"
+
+
+def _figure(out: Path, rows: list[dict], names: list[str]) -> str | None:
+    """``success_box.png`` (see :mod:`.campaign_figure`); None without matplotlib or rows."""
+    if not rows or len(names) < 1:
+        return None
+    try:
+        from rrt_inhand.experiments.campaign_figure import success_figure
+    except ImportError:
+        return None
+    fig = success_figure(rows, names)
+    fig.savefig(out / "success_box.png", dpi=100)
+    return "success_box.png"
