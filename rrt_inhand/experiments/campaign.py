@@ -24,10 +24,13 @@ finished rows are written as on a complete run, with ``"interrupted": true`` in 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import platform
+import signal
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -252,6 +255,21 @@ def _local(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig) -> Iterator[d
         yield run_draw(plan, s.to_dict(), cfg.robot)
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Start worker processes with SIGINT ignored (they inherit the disposition): Ctrl-C in a
+    terminal signals the whole process group, and the campaign (this process) is what handles
+    it, by cancelling the draws and closing the cluster."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _dask(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig,
           info: dict) -> Iterator[dict]:
     try:
@@ -267,9 +285,10 @@ def _dask(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig,
     client = None
     try:
         if cfg.scheduler is None:
-            cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None,
-                                   silence_logs=logging.ERROR)
+            with _workers_ignore_sigint():
+                cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1,
+                                       processes=True, host="127.0.0.1", dashboard_address=None,
+                                       silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
             try:
