@@ -32,6 +32,7 @@ import platform
 import signal
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -285,7 +286,10 @@ def _dask(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig,
     client = None
     try:
         if cfg.scheduler is None:
-            with _workers_ignore_sigint():
+            with _workers_ignore_sigint(), warnings.catch_warnings():
+                # the scheduler's HTTP server (health, metrics; the dashboard is off) moves to
+                # a free port when 8787 is taken, and says so: not the user's concern
+                warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
                 cluster = LocalCluster(n_workers=cfg.workers, threads_per_worker=1,
                                        processes=True, host="127.0.0.1", dashboard_address=None,
                                        silence_logs=logging.ERROR)

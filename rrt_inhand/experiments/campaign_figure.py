@@ -65,6 +65,4 @@ def success_figure(rows: list[dict], names: list[str], bins: int = 4) -> Figure:
 def _cmap():
     from matplotlib import colormaps
 
-    c = colormaps["RdYlGn"].copy()
-    c.set_bad("0.85")
-    return c
+    return colormaps["RdYlGn"].with_extremes(bad="0.85")
