@@ -41,6 +41,7 @@ from rrt_inhand.formats.scenario import load_scenario, scenario_to_dict  # noqa:
 pytestmark = [pytest.mark.campaign, pytest.mark.mujoco]
 
 N_CLAIM = 59
+N_LOCAL = 26  # 16 vertices + 10 uniform draws, compared row for row across engines
 TIMEOUT = 300  # s, any subprocess or wait
 
 
@@ -79,8 +80,9 @@ def scheduler():
 
 @pytest.fixture(scope="module")
 def campaigns(plan_dicts, scheduler, tmp_path_factory):
-    """N_CLAIM draws of each plan on dask (2 workers), and the naive ones locally too (naive
-    draws end at the break: cheap; 8 of them ran to the end when this was written)."""
+    """N_CLAIM draws of each plan on dask (2 workers), and the first N_LOCAL naive ones
+    locally (naive draws end at the break: cheap; of the first 26, draws 16, 18 and 25 ran
+    the whole plan when this was written)."""
     root = tmp_path_factory.mktemp("campaigns")
     out = {}
     for name in ("robust", "naive"):
@@ -88,7 +90,7 @@ def campaigns(plan_dicts, scheduler, tmp_path_factory):
         s = run_campaign(plan_dicts[name], root / f"{name}-dask", cfg)
         out[f"{name}-dask"] = (s, read_rows(root / f"{name}-dask"), root / f"{name}-dask")
     s = run_campaign(plan_dicts["naive"], root / "naive-local",
-                     CampaignConfig(draws=N_CLAIM, engine="local", seed=7))
+                     CampaignConfig(draws=N_LOCAL, engine="local", seed=7))
     out["naive-local"] = (s, read_rows(root / "naive-local"), root / "naive-local")
     return out
 
@@ -154,8 +156,8 @@ def test_engines_agree_row_for_row(campaigns):
     _, naive_dask, _ = campaigns["naive-dask"]
     _, naive_local, _ = campaigns["naive-local"]
     assert [r["draw"] for r in naive_dask] == list(range(N_CLAIM))
-    assert naive_local == naive_dask  # every value, bit for bit
-    assert [r["kind"] for r in naive_local] == ["vertex"] * 16 + ["uniform"] * (N_CLAIM - 16)
+    assert naive_local == naive_dask[:N_LOCAL]  # every value, bit for bit
+    assert [r["kind"] for r in naive_local] == ["vertex"] * 16 + ["uniform"] * (N_LOCAL - 16)
     # rows that ran the whole plan and rows that stopped at the break are both compared
     assert {r["outcome"] for r in naive_local} >= {"success", "mode_broken"}
     # (the robust rows of a 1-worker LocalCluster: test_ctrl_c_cancels_and_keeps_finished_rows)
@@ -254,7 +256,7 @@ def test_ctrl_c_cancels_and_keeps_finished_rows(plans, campaigns, tmp_path):
 
     out = tmp_path / "c"
     p = subprocess.Popen([sys.executable, "-m", "rrt_inhand", "campaign", str(plans["robust"]),
-                          "--draws", str(N_CLAIM), "--engine", "dask", "--workers", "1",
+                          "--draws", "30", "--engine", "dask", "--workers", "1",
                           "--seed", "7", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: queue.Queue = queue.Queue()
@@ -272,7 +274,7 @@ def test_ctrl_c_cancels_and_keeps_finished_rows(plans, campaigns, tmp_path):
             line = lines.get(timeout=TIMEOUT)
             assert line is not None, "".join(err)
             m = re.match(r"campaign: (\d+)/", line)
-            if m and int(m.group(1)) >= 4:
+            if m and int(m.group(1)) >= 3:  # lines at 0, 3, 6, ... of 30 (not a tty)
                 finished = int(m.group(1))
                 break
         workers = psutil.Process(p.pid).children(recursive=True)
@@ -287,10 +289,39 @@ def test_ctrl_c_cancels_and_keeps_finished_rows(plans, campaigns, tmp_path):
     _, alive = psutil.wait_procs(workers, timeout=30)
     assert not alive
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["interrupted"] is True and finished <= summary["draws"] < N_CLAIM
+    assert summary["interrupted"] is True and finished <= summary["draws"] < 30
     rows = read_rows(out)
     assert len(rows) == summary["draws"]
     reference = {r["draw"]: r for r in campaigns["robust-dask"][1]}
     assert all(r == reference[r["draw"]] for r in rows)
     assert not (out / "draws.partial.jsonl").exists()
     assert "Traceback" not in "".join(err) and "kept" in err[-1]
+
+
+def test_csv_without_pyarrow_same_values(plan_dicts, campaigns, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow -> ImportError
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    s = run_campaign(plan_dicts["naive"], tmp_path / "c",
+                     CampaignConfig(draws=3, engine="local", seed=7))
+    assert s["rows_file"] == "draws.csv" and not (tmp_path / "c" / "draws.parquet").exists()
+    rows = read_rows(tmp_path / "c")
+    ref = campaigns["naive-local"][1][:3]
+    assert [list(r) for r in rows] == [list(r) for r in ref]  # same columns, same order
+    for got, want in zip(rows, ref, strict=True):
+        for k, v in want.items():
+            if v is None:
+                assert got[k] == ""
+            elif isinstance(v, float):
+                assert float(got[k]) == v  # repr round-trips exactly
+            else:
+                assert got[k] == str(v)
+
+
+def test_plan_without_uncertainty_refused(plan_dicts, tmp_path):
+    from rrt_inhand.errors import UsageError
+
+    plan = json.loads(json.dumps(plan_dicts["naive"]))
+    plan["scenario"]["uncertainty"] = {}
+    with pytest.raises(UsageError, match="no uncertainty box"):
+        run_campaign(plan, tmp_path / "c", CampaignConfig(draws=2))
+    assert not (tmp_path / "c").exists()

@@ -397,6 +397,9 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
     out = Path(out_dir)
     check_out_dir(out)
     names = dim_names(plan["scenario"])
+    if not names:
+        raise UsageError("the plan's scenario has no uncertainty box ([uncertainty] is empty): "
+                         "every draw would be the nominal one")
     specs = draw_specs(len(names), cfg.draws, cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
     journal = out / "draws.partial.jsonl"
@@ -442,7 +445,7 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
         "plan_robust": bool(plan.get("robust")), "scenario": plan["scenario"].get("name"),
         "rows_file": rows_file.name, "versions": _versions(),
     }
-    figure = _figure(out, rows, names)
+    figure = _figure(out, rows, names, _half_widths(plan["scenario"]))
     summary["figure"] = figure
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     journal.unlink(missing_ok=True)
@@ -458,7 +461,7 @@ def _bar(i: int, n: int, width: int = 20) -> str:
     return "[" + "#" * k + "." * (width - k) + "]"
 
 
-def _figure(out: Path, rows: list[dict], names: list[str]) -> str | None:
+def _figure(out: Path, rows: list[dict], names: list[str], half_widths: list[float]) -> str | None:
     """``success_box.png`` (see :mod:`.campaign_figure`); None without matplotlib or rows."""
     if not rows or len(names) < 1:
         return None
@@ -466,6 +469,6 @@ def _figure(out: Path, rows: list[dict], names: list[str]) -> str | None:
         from rrt_inhand.experiments.campaign_figure import success_figure
     except ImportError:
         return None
-    fig = success_figure(rows, names)
+    fig = success_figure(rows, names, half_widths=half_widths)
     fig.savefig(out / "success_box.png", dpi=100)
     return "success_box.png"

@@ -27,9 +27,22 @@ def success_grid(zi: np.ndarray, zj: np.ndarray, ok: np.ndarray, bins: int) -> n
         return np.where(n > 0, k / np.maximum(n, 1), np.nan)
 
 
-def success_figure(rows: list[dict], names: list[str], bins: int = 4) -> Figure:
+def axis_label(name: str, half_width: float | None) -> str:
+    """``name`` and its box half-width (mm for lengths, plain for friction and mass in kg)."""
+    if half_width is None:
+        return f"{name} (box coordinate)"
+    key = name.split("[")[0]
+    if key in ("grasp.position", "object.com") or key.startswith("object.vertices."):
+        return f"{name}: z, 1 = {half_width * 1e3:.3g} mm"
+    unit = " kg" if key == "object.mass" else (" N" if key == "grasp.force" else "")
+    return f"{name}: z, 1 = {half_width:.3g}{unit}"
+
+
+def success_figure(rows: list[dict], names: list[str], bins: int = 4,
+                   half_widths: list[float] | None = None) -> Figure:
     """The figure (see the module docstring) of campaign ``rows`` over box dimensions
-    ``names`` (``"<key>[<i>]"``)."""
+    ``names`` (``"<key>[<i>]"``, half-widths ``half_widths`` in SI units for the labels)."""
+    hw = list(half_widths) if half_widths is not None else [None] * len(names)
     z = np.array([[float(r[f"z.{n}"]) for n in names] for r in rows]).reshape(len(rows), len(names))
     ok = np.array([r["outcome"] == "success" for r in rows], dtype=bool)
     pairs = list(itertools.combinations(range(len(names)), 2))[:MAX_PANELS] or [(0, 0)]
@@ -52,8 +65,8 @@ def success_figure(rows: list[dict], names: list[str], bins: int = 4) -> Figure:
                    gid="draws:other")
         ax.set_xlim(-1.05, 1.05)
         ax.set_ylim(-1.05, 1.05)
-        ax.set_xlabel(f"{names[i]} (box coordinate)", fontsize=8)
-        ax.set_ylabel(f"{names[j]} (box coordinate)" if j != i else "", fontsize=8)
+        ax.set_xlabel(axis_label(names[i], hw[i]), fontsize=8)
+        ax.set_ylabel(axis_label(names[j], hw[j]) if j != i else "", fontsize=8)
         ax.tick_params(labelsize=7)
     if im is not None:
         fig.colorbar(im, ax=fig.axes, shrink=0.8, label="success fraction")
