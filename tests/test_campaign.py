@@ -9,12 +9,14 @@ the vertices of S1's 4-D box (grasp and CoM +-3 mm), the rest uniform.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import queue
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -52,15 +54,17 @@ def _cli(*args):
 
 @pytest.fixture(scope="module")
 def plans(tmp_path_factory):
-    """The robust S1 plan (``rrt-inhand plan s1-single-pivot``: RRT, seed 0) and the naive one
-    (``--naive --planner greedy``), made by the CLI as a user would."""
+    """The robust S1 plan as ``rrt-inhand plan s1-single-pivot`` makes it (RRT, seed 0: in its
+    own process, as OMPL's seeding needs) and the naive one of ``--naive --planner greedy``
+    (the greedy planner on nominal cones, deterministic: made here)."""
+    from rrt_inhand import GreedyPlanner, PlanningProblem
+
     d = tmp_path_factory.mktemp("plans")
-    out = {}
-    for name, extra in (("robust", ()), ("naive", ("--naive", "--planner", "greedy"))):
-        p = d / f"{name}.json"
-        r = _cli("plan", "s1-single-pivot", *extra, "--out", str(p))
-        assert r.returncode == 0, r.stderr
-        out[name] = p
+    out = {"robust": d / "robust.json", "naive": d / "naive.json"}
+    r = _cli("plan", "s1-single-pivot", "--out", str(out["robust"]))
+    assert r.returncode == 0, r.stderr
+    s1 = load_scenario("s1-single-pivot")
+    GreedyPlanner().solve(PlanningProblem(s1, robust=False)).save(out["naive"])
     return out
 
 
@@ -325,3 +329,23 @@ def test_plan_without_uncertainty_refused(plan_dicts, tmp_path):
     with pytest.raises(UsageError, match="no uncertainty box"):
         run_campaign(plan, tmp_path / "c", CampaignConfig(draws=2))
     assert not (tmp_path / "c").exists()
+
+
+def test_unreachable_scheduler_one_line_nothing_written(plan_dicts, tmp_path, monkeypatch):
+    import rrt_inhand.experiments.campaign as campaign
+    from rrt_inhand.errors import UsageError
+
+    monkeypatch.setattr(campaign, "SCHEDULER_TIMEOUT", "1s")
+    with socket_closed_port() as port:
+        cfg = CampaignConfig(draws=2, engine="dask", scheduler=f"tcp://127.0.0.1:{port}")
+        with pytest.raises(UsageError, match="cannot connect"):
+            run_campaign(plan_dicts["naive"], tmp_path / "c", cfg)
+    assert not (tmp_path / "c").exists()
+
+
+@contextlib.contextmanager
+def socket_closed_port():
+    """A loopback port nothing listens on (bound, never listening, for the test's duration)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        yield s.getsockname()[1]

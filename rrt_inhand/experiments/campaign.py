@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from contact_modes.cones import box_vertices, param_batch, uncertainty_dims
-from rrt_inhand.errors import RobotError, UsageError
+from rrt_inhand.errors import RobotError, RrtInhandError, UsageError
 from rrt_inhand.formats.files import atomic_write
 from rrt_inhand.formats.scenario import scenario_from_dict
 
@@ -61,6 +61,7 @@ ENGINES = ("local", "dask")
 MAX_DRAWS = 1_000_000
 MAX_WORKERS = 64
 ROBOTS = ("sim",)
+SCHEDULER_TIMEOUT = "10s"  # connecting to a running scheduler
 
 ROW_DOC = {
     "draw": "draw index (0 .. draws-1; the first 2^D are the box vertices)",
@@ -271,19 +272,19 @@ def _workers_ignore_sigint():
         signal.signal(signal.SIGINT, old)
 
 
-def _dask(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig,
-          info: dict) -> Iterator[dict]:
+@contextlib.contextmanager
+def _dask_client(cfg: CampaignConfig, info: dict):
+    """A dask Client: on a new LocalCluster of ``cfg.workers`` processes on 127.0.0.1, or on
+    the scheduler at ``cfg.scheduler``; closed (and the cluster shut down) on exit."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise UsageError("engine 'dask' needs dask[distributed] (pip install "
                          "'rrt-inhand[campaign]')") from None
     import logging
 
     t0 = time.perf_counter()
-    cluster = None
-    futures: list = []
-    client = None
+    cluster = client = None
     try:
         if cfg.scheduler is None:
             with _workers_ignore_sigint(), warnings.catch_warnings():
@@ -296,24 +297,54 @@ def _dask(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig,
             client = Client(cluster)
         else:
             try:
-                client = Client(cfg.scheduler, timeout="10s")
+                client = Client(cfg.scheduler, timeout=SCHEDULER_TIMEOUT)
             except (OSError, TimeoutError) as exc:
-                raise UsageError(f"--scheduler {cfg.scheduler!r}: cannot connect ({exc})") from None
+                raise UsageError(f"--scheduler {cfg.scheduler!r}: cannot connect "
+                                 f"({type(exc).__name__}: {exc})") from None
         info["workers"] = len(client.scheduler_info().get("workers", {}))
         info["startup_s"] = time.perf_counter() - t0
-        plan_f = client.scatter(plan, broadcast=True)
-        futures = [client.submit(run_draw, plan_f, s.to_dict(), cfg.robot, pure=False,
-                                 key=f"campaign-draw-{cfg.seed}-{s.index}-{os.getpid()}")
-                   for s in specs]
-        for fut in as_completed(futures):
-            yield fut.result()
+        yield client
     finally:
         if client is not None:
-            if futures:
-                client.cancel(futures)
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _dask_rows(client, plan: dict, specs: list[DrawSpec], cfg: CampaignConfig) -> Iterator[dict]:
+    """Submit one task per draw (the plan dict is scattered once); rows as they finish. Closing
+    the iterator cancels the draws not yet finished."""
+    from dask.distributed import as_completed
+
+    futures: list = []
+    try:
+        plan_f = client.scatter(plan, broadcast=True)
+        tag = f"{os.getpid()}-{time.time_ns()}"
+        futures = [client.submit(run_draw, plan_f, s.to_dict(), cfg.robot, pure=False,
+                                 key=f"campaign-draw-{s.index}-{tag}") for s in specs]
+        index = {f.key: s.index for f, s in zip(futures, specs, strict=True)}
+        for fut in as_completed(futures):
+            try:
+                row = fut.result()
+            except Exception as exc:  # noqa: BLE001 - the worker's failure, named in one line
+                raise RrtInhandError(
+                    f"a dask worker failed on draw {index.get(fut.key)}: {type(exc).__name__}: "
+                    f"{exc} (workers need rrt-inhand with the 'sim' extra, the same version as "
+                    "here)") from None
+            yield row
+    finally:
+        if futures:
+            client.cancel(futures)
+
+
+@contextlib.contextmanager
+def _engine(cfg: CampaignConfig, info: dict):
+    """A function ``(plan, specs) -> iterator of rows`` for the configured engine."""
+    if cfg.engine == "local":
+        yield lambda plan, specs: _local(plan, specs, cfg)
+        return
+    with _dask_client(cfg, info) as client:
+        yield lambda plan, specs: _dask_rows(client, plan, specs, cfg)
 
 
 # ------------------------------------------------------------------------------------------
@@ -401,41 +432,22 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
         raise UsageError("the plan's scenario has no uncertainty box ([uncertainty] is empty): "
                          "every draw would be the nominal one")
     specs = draw_specs(len(names), cfg.draws, cfg.seed)
-    out.mkdir(parents=True, exist_ok=True)
-    journal = out / "draws.partial.jsonl"
     info: dict = {"workers": 1 if cfg.engine == "local" else cfg.workers}
-    rows: list[dict] = []
-    counts: dict[str, int] = {}
-    interrupted = False
     cb = progress or (lambda i, n, detail="": None)
     t0 = time.perf_counter()
     cb(0, cfg.draws, "starting")
-    rows_iter = _local(plan, specs, cfg) if cfg.engine == "local" else _dask(plan, specs, cfg, info)
-    try:
-        with open(journal, "a", encoding="utf-8") as fh:
-            for row in rows_iter:
-                rows.append(row)
-                fh.write(json.dumps(row) + "\n")
-                fh.flush()
-                counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
-                dt = time.perf_counter() - t0
-                rate = len(rows) / dt if dt > 0 else 0.0
-                eta = (cfg.draws - len(rows)) / rate if rate > 0 else math.inf
-                cb(len(rows), cfg.draws, f"{_bar(len(rows), cfg.draws)} success "
-                   f"{counts.get('success', 0)}/{len(rows)}  {rate:.2f} draws/s  eta {eta:.0f} s")
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        close = getattr(rows_iter, "close", None)
-        if close is not None:
-            close()
-    wall = time.perf_counter() - t0
+    with _engine(cfg, info) as rows_of:
+        out.mkdir(parents=True, exist_ok=True)
+        journal = out / "draws.partial.jsonl"
+        rows, counts, stop = _collect(rows_of(plan, specs), journal, cfg.draws, cb, t0)
+        wall = time.perf_counter() - t0  # to the last row (not the cluster's shutdown)
     rows.sort(key=lambda r: r["draw"])
     rows_file = _write_rows(out, rows)
     summary = {
         "engine": cfg.engine, "workers": info.get("workers"), "scheduler": cfg.scheduler,
         "robot": cfg.robot, "seed": cfg.seed, "draws": len(rows), "draws_requested": cfg.draws,
-        "interrupted": interrupted,
+        "interrupted": isinstance(stop, KeyboardInterrupt),
+        "failed": None if isinstance(stop, KeyboardInterrupt | None) else str(stop),
         "success_rate": (counts.get("success", 0) / len(rows)) if rows else None,
         "counts": dict(sorted(counts.items())),
         "vertex_draws": sum(1 for r in rows if r["kind"] == "vertex"),
@@ -449,7 +461,37 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
     summary["figure"] = figure
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     journal.unlink(missing_ok=True)
+    if stop is not None and not isinstance(stop, KeyboardInterrupt):
+        raise stop
     return summary
+
+
+def _collect(rows_iter: Iterator[dict], journal: Path, n: int, cb: Progress,
+             t0: float) -> tuple[list[dict], dict[str, int], BaseException | None]:
+    """Gather the rows (appended to ``journal`` as they come) until the end, Ctrl-C or an
+    engine failure; (rows, counts by outcome, the interrupt or failure or None)."""
+    rows: list[dict] = []
+    counts: dict[str, int] = {}
+    stop: BaseException | None = None
+    try:
+        with open(journal, "a", encoding="utf-8") as fh:
+            for row in rows_iter:
+                rows.append(row)
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                counts[row["outcome"]] = counts.get(row["outcome"], 0) + 1
+                dt = time.perf_counter() - t0
+                rate = len(rows) / dt if dt > 0 else 0.0
+                eta = (n - len(rows)) / rate if rate > 0 else math.inf
+                cb(len(rows), n, f"{_bar(len(rows), n)} success {counts.get('success', 0)}/"
+                   f"{len(rows)}  {rate:.2f} draws/s  eta {eta:.0f} s")
+    except (KeyboardInterrupt, RrtInhandError) as exc:
+        stop = exc
+    finally:
+        close = getattr(rows_iter, "close", None)
+        if close is not None:
+            close()
+    return rows, counts, stop
 
 
 def _half_widths(scenario: Mapping) -> list[float]:
