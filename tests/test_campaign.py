@@ -32,6 +32,7 @@ from contact_modes.cones import box_vertices  # noqa: E402
 from rrt_inhand.cli import main  # noqa: E402
 from rrt_inhand.experiments.campaign import (  # noqa: E402
     CampaignConfig,
+    draw_spec,
     draw_specs,
     read_rows,
     run_campaign,
@@ -84,14 +85,20 @@ def scheduler():
 
 @pytest.fixture(scope="module")
 def campaigns(plan_dicts, scheduler, tmp_path_factory):
+    import rrt_inhand.experiments.campaign as campaign
+
     """N_CLAIM draws of each plan on dask (2 workers), and the first N_LOCAL naive ones
     locally (naive draws end at the break: cheap; of the first 26, draws 16, 18 and 25 ran
     the whole plan when this was written)."""
     root = tmp_path_factory.mktemp("campaigns")
     out = {}
-    for name in ("robust", "naive"):
+    for name, window in (("robust", 64), ("naive", 1)):
+        # naive: 2 draws per worker in flight, so the submission window refills 55 times
         cfg = CampaignConfig(draws=N_CLAIM, engine="dask", scheduler=scheduler, seed=7)
-        s = run_campaign(plan_dicts[name], root / f"{name}-dask", cfg)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(campaign, "DASK_WINDOW_MIN", window)
+            mp.setattr(campaign, "DASK_WINDOW_PER_WORKER", 2)
+            s = run_campaign(plan_dicts[name], root / f"{name}-dask", cfg)
         out[f"{name}-dask"] = (s, read_rows(root / f"{name}-dask"), root / f"{name}-dask")
     s = run_campaign(plan_dicts["naive"], root / "naive-local",
                      CampaignConfig(draws=N_LOCAL, engine="local", seed=7))
@@ -117,6 +124,8 @@ def test_draws_vertices_first_then_uniform_from_spawned_seeds():
     assert draw_specs(4, 17, seed=7) == specs[:17]
     assert draw_specs(4, 20, seed=8)[16].z != specs[16].z
     assert draw_specs(0, 3, seed=0)[0].z == ()
+    far = np.random.SeedSequence(7).spawn(301)[300]
+    assert draw_spec(4, 300, seed=7).z == tuple(np.random.default_rng(far).uniform(-1, 1, 4))
 
 
 def test_true_parameters_from_box_coordinates(plan_dicts):
@@ -218,8 +227,8 @@ def test_outputs(campaigns):
 # ------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("args, message", [
-    (["--draws", "0"], "--draws: 0 is outside [1, 1000000]"),
-    (["--draws", "2000000"], "is outside [1, 1000000]"),
+    (["--draws", "0"], "--draws: 0 is outside [1, 100000]"),
+    (["--draws", "100001"], "is outside [1, 100000]"),
     (["--draws", "3", "--engine", "dask", "--workers", "65"], "65 is outside [1, 64]"),
     (["--draws", "3", "--workers", "2"], "--workers sets the LocalCluster size"),
     (["--draws", "3", "--scheduler", "not an address"], "is not a scheduler address"),

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from rrt_inhand.cli._args import EXIT_OK, integer, progress, seed
 
-MAX_DRAWS = 1_000_000  # == rrt_inhand.experiments.campaign.MAX_DRAWS (kept import-light)
+MAX_DRAWS = 100_000  # == rrt_inhand.experiments.campaign.MAX_DRAWS (kept import-light)
 MAX_WORKERS = 64
 EXIT_INTERRUPTED = 130
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s/]+(:\d{1,5})?$|^[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")

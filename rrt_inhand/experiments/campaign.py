@@ -33,13 +33,13 @@ import signal
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from contact_modes.cones import box_vertices, param_batch, uncertainty_dims
+from contact_modes.cones import param_batch, uncertainty_dims
 from rrt_inhand.errors import RobotError, RrtInhandError, UsageError
 from rrt_inhand.formats.files import atomic_write
 from rrt_inhand.formats.scenario import scenario_from_dict
@@ -50,6 +50,7 @@ __all__ = [
     "MAX_WORKERS",
     "CampaignConfig",
     "DrawSpec",
+    "draw_spec",
     "draw_specs",
     "read_rows",
     "run_campaign",
@@ -58,10 +59,11 @@ __all__ = [
 ]
 
 ENGINES = ("local", "dask")
-MAX_DRAWS = 1_000_000
+MAX_DRAWS = 100_000  # rows are kept in memory until the end (about 1 kB each)
 MAX_WORKERS = 64
 ROBOTS = ("sim",)
 SCHEDULER_TIMEOUT = "10s"  # connecting to a running scheduler
+DASK_WINDOW_MIN, DASK_WINDOW_PER_WORKER = 64, 8  # draws in flight: max(MIN, PER * workers)
 
 ROW_DOC = {
     "draw": "draw index (0 .. draws-1; the first 2^D are the box vertices)",
@@ -136,20 +138,25 @@ def dim_names(scenario: Mapping) -> list[str]:
     return [f"{d.key}[{d.index}]" for d in uncertainty_dims(scenario_from_dict(scenario))]
 
 
+def draw_spec(n_dims: int, index: int, seed: int) -> DrawSpec:
+    """Draw ``index`` of a campaign over a ``n_dims``-D box: vertex ``index`` while
+    ``index < 2^n_dims``, else uniform from child ``index`` of ``SeedSequence(seed)``
+    (``SeedSequence(seed, spawn_key=(index,))`` is ``SeedSequence(seed).spawn(N)[index]`` for
+    any ``N > index``)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(index,))
+    word = int(ss.generate_state(1)[0])
+    if n_dims > 0 and index < 2**n_dims:
+        # box_vertices order (itertools.product over (-1, +1)): bit d of index, MSB first
+        z = tuple(1.0 if (index >> (n_dims - 1 - d)) & 1 else -1.0 for d in range(n_dims))
+        return DrawSpec(index, "vertex", z, word)
+    z = np.random.default_rng(ss).uniform(-1.0, 1.0, n_dims)
+    return DrawSpec(index, "uniform", tuple(float(v) for v in z), word)
+
+
 def draw_specs(n_dims: int, draws: int, seed: int) -> list[DrawSpec]:
     """The campaign's draws: the ``2^n_dims`` box vertices first, then uniform draws, each
-    from its own child of ``SeedSequence(seed).spawn(draws)``."""
-    children = np.random.SeedSequence(seed).spawn(draws)
-    verts = box_vertices(n_dims) if n_dims > 0 else np.zeros((0, 0))
-    out = []
-    for i, ss in enumerate(children):
-        word = int(ss.generate_state(1)[0])
-        if i < verts.shape[0]:
-            out.append(DrawSpec(i, "vertex", tuple(float(v) for v in verts[i]), word))
-        else:
-            z = np.random.default_rng(ss).uniform(-1.0, 1.0, n_dims)
-            out.append(DrawSpec(i, "uniform", tuple(float(v) for v in z), word))
-    return out
+    from its own child of ``SeedSequence(seed).spawn(draws)`` (:func:`draw_spec`)."""
+    return [draw_spec(n_dims, i, seed) for i in range(draws)]
 
 
 def sim_parameters(scenario: Mapping, start_grasp, z) -> tuple[dict, dict, dict]:
@@ -252,7 +259,7 @@ def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
 # engines: iterators of finished rows, in completion order
 # ------------------------------------------------------------------------------------------
 
-def _local(plan: dict, specs: list[DrawSpec], cfg: CampaignConfig) -> Iterator[dict]:
+def _local(plan: dict, specs: Iterable[DrawSpec], cfg: CampaignConfig) -> Iterator[dict]:
     for s in specs:
         yield run_draw(plan, s.to_dict(), cfg.robot)
 
@@ -311,30 +318,46 @@ def _dask_client(cfg: CampaignConfig, info: dict):
             cluster.close()
 
 
-def _dask_rows(client, plan: dict, specs: list[DrawSpec], cfg: CampaignConfig) -> Iterator[dict]:
-    """Submit one task per draw (the plan dict is scattered once); rows as they finish. Closing
-    the iterator cancels the draws not yet finished."""
+def _dask_rows(client, plan: dict, specs: Iterable[DrawSpec],
+               cfg: CampaignConfig) -> Iterator[dict]:
+    """One task per draw (the plan dict is scattered once), a bounded number in flight; rows
+    as they finish. Closing the iterator cancels the draws not yet finished."""
     from dask.distributed import as_completed
 
-    futures: list = []
+    futures: dict = {}  # future -> draw index, at most `window` in flight
     try:
         plan_f = client.scatter(plan, broadcast=True)
         tag = f"{os.getpid()}-{time.time_ns()}"
-        futures = [client.submit(run_draw, plan_f, s.to_dict(), cfg.robot, pure=False,
-                                 key=f"campaign-draw-{s.index}-{tag}") for s in specs]
-        index = {f.key: s.index for f, s in zip(futures, specs, strict=True)}
-        for fut in as_completed(futures):
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        window = max(DASK_WINDOW_MIN, DASK_WINDOW_PER_WORKER * n_workers)
+        pending = iter(specs)
+
+        def submit() -> object | None:
+            s = next(pending, None)
+            if s is None:
+                return None
+            f = client.submit(run_draw, plan_f, s.to_dict(), cfg.robot, pure=False,
+                              key=f"campaign-draw-{s.index}-{tag}")
+            futures[f] = s.index
+            return f
+
+        ac = as_completed([f for f in (submit() for _ in range(window)) if f is not None])
+        for fut in ac:
             try:
                 row = fut.result()
             except Exception as exc:  # noqa: BLE001 - the worker's failure, named in one line
                 raise RrtInhandError(
-                    f"a dask worker failed on draw {index.get(fut.key)}: {type(exc).__name__}: "
+                    f"a dask worker failed on draw {futures.get(fut)}: {type(exc).__name__}: "
                     f"{exc} (workers need rrt-inhand with the 'sim' extra, the same version as "
                     "here)") from None
+            del futures[fut]
+            nxt = submit()
+            if nxt is not None:
+                ac.add(nxt)
             yield row
     finally:
         if futures:
-            client.cancel(futures)
+            client.cancel(list(futures))
 
 
 @contextlib.contextmanager
@@ -431,7 +454,7 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
     if not names:
         raise UsageError("the plan's scenario has no uncertainty box ([uncertainty] is empty): "
                          "every draw would be the nominal one")
-    specs = draw_specs(len(names), cfg.draws, cfg.seed)
+    specs = (draw_spec(len(names), i, cfg.seed) for i in range(cfg.draws))
     info: dict = {"workers": 1 if cfg.engine == "local" else cfg.workers}
     cb = progress or (lambda i, n, detail="": None)
     t0 = time.perf_counter()
