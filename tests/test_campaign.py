@@ -222,6 +222,25 @@ def test_outputs(campaigns):
     assert (w, h) == (1080, 740)  # 3 x 2 panels for the 6 pairs of 4 dimensions at 100 dpi
 
 
+def test_figure_shows_the_success_fraction_per_cell(campaigns):
+    from rrt_inhand.experiments.campaign_figure import success_figure
+
+    _, rows, _ = campaigns["naive-dask"]
+    names = ["grasp.position[0]", "grasp.position[1]", "object.com[0]", "object.com[1]"]
+    fig = success_figure(rows, names, half_widths=[0.003] * 4)
+    images = {im.get_gid(): im for ax in fig.axes for im in ax.get_images()}
+    assert len(images) == 6
+    ok = np.array([r["outcome"] == "success" for r in rows])
+    for i, j in [(0, 1), (2, 3)]:
+        zi = np.array([r[f"z.{names[i]}"] for r in rows])
+        zj = np.array([r[f"z.{names[j]}"] for r in rows])
+        shown = np.ma.filled(images[f"grid:{names[i]}|{names[j]}"].get_array(), np.nan)
+        np.testing.assert_array_equal(shown, success_grid(zi, zj, ok, 4))
+        # the vertices fall in the corner cells, where the naive plan fails
+        assert shown[0, 0] < 0.5 and shown[-1, -1] < 0.5
+    assert "z, 1 = 3 mm" in fig.axes[0].get_xlabel()
+
+
 # ------------------------------------------------------------------------------------------
 # command line
 # ------------------------------------------------------------------------------------------
