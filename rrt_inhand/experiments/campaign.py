@@ -40,7 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from contact_modes.cones import param_batch, uncertainty_dims
-from rrt_inhand.errors import RobotError, RrtInhandError, UsageError
+from contact_modes.errors import ContactModesError
+from rrt_inhand.errors import RobotError, RrtInhandError, ScenarioError, UsageError
 from rrt_inhand.formats.files import atomic_write
 from rrt_inhand.formats.scenario import scenario_from_dict
 
@@ -249,7 +250,8 @@ def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
     except RobotError as exc:
         rep = getattr(exc, "report", None)
         return _row(spec, names, values, rep, "fault", str(exc))
-    except (ValueError, ArithmeticError, LookupError) as exc:  # a bug or a bad draw: keep going
+    except (ScenarioError, ContactModesError, ValueError, ArithmeticError,
+            LookupError) as exc:  # a draw the simulator cannot build, or a bug: keep going
         return _row(spec, names, values, None, "error", f"{type(exc).__name__}: {exc}")
     finally:
         driver.close()
