@@ -37,6 +37,7 @@ from rrt_inhand.experiments.campaign import (  # noqa: E402
     read_rows,
     run_campaign,
     sim_parameters,
+    unsimulated_dims,
 )
 from rrt_inhand.experiments.campaign_figure import success_grid  # noqa: E402
 from rrt_inhand.formats.scenario import load_scenario, scenario_to_dict  # noqa: E402
@@ -141,7 +142,7 @@ def test_true_parameters_from_box_coordinates(plan_dicts):
                                     "grasp.position[1]": g0[1] - 0.003,
                                     "object.com[0]": 0.1015, "object.com[1]": 0.041})
     assert true_scn == plan["scenario"]
-    # S3: corner friction 0.3 +- 0.05; S2: vertex 1 x +- 2 mm goes into the simulated geometry
+    # S3: corner friction +- 0.05; S2: vertex 1 x +- 2 mm is drawn but kept nominal
     s3 = scenario_to_dict(load_scenario("s3-edge-pivot-uncertain"))
     o3, _, v3 = sim_parameters(s3, s3["grasp"]["position"], (0.0, 0.0, 0.0, -1.0))
     assert o3["true_friction"]["box-edge"] == pytest.approx(
@@ -149,8 +150,8 @@ def test_true_parameters_from_box_coordinates(plan_dicts):
     assert v3["corners.box-edge.friction[0]"] == o3["true_friction"]["box-edge"]
     s2 = scenario_to_dict(load_scenario("s2-two-point"))
     _, t2, v2 = sim_parameters(s2, s2["grasp"]["position"], (0.0, 0.0, 1.0, 0.0, 0.0))
-    assert t2["object"]["vertices"][1][0] == pytest.approx(s2["object"]["vertices"][1][0] + 0.002)
-    assert v2["object.vertices.1[0]"] == t2["object"]["vertices"][1][0]
+    assert t2 == s2 and v2["object.vertices.1[0]"] == s2["object"]["vertices"][1][0]
+    assert unsimulated_dims(s2) == ["object.vertices.1[0]"] and unsimulated_dims(s3) == []
 
 
 def test_success_grid_counts_cells():

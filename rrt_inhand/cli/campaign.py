@@ -51,7 +51,12 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from rrt_inhand.errors import UsageError
-    from rrt_inhand.experiments.campaign import CampaignConfig, check_out_dir, run_campaign
+    from rrt_inhand.experiments.campaign import (
+        CampaignConfig,
+        check_out_dir,
+        run_campaign,
+        unsimulated_dims,
+    )
     from rrt_inhand.formats.plan import load_plan
 
     engine = "dask" if args.scheduler is not None else args.engine
@@ -65,6 +70,10 @@ def run(args) -> int:
     where = (args.scheduler or f"LocalCluster of {cfg.workers} workers") if engine == "dask" \
         else "this process"
     print(f"campaign: {args.plan}, {cfg.draws} draws on {where}", file=sys.stderr, flush=True)
+    fixed = unsimulated_dims(plan["scenario"])
+    if fixed:
+        print(f"campaign: note: {', '.join(fixed)} drawn but kept nominal in the simulator (it "
+              "starts the object at the planned pose; see docs/campaigns.md)", file=sys.stderr)
     summary = run_campaign(plan, args.out, cfg, progress=progress("campaign"))
     counts = ", ".join(f"{k} {v}" for k, v in summary["counts"].items()) or "none"
     rate = summary["success_rate"]

@@ -57,6 +57,7 @@ __all__ = [
     "run_campaign",
     "run_draw",
     "sim_parameters",
+    "unsimulated_dims",
 ]
 
 ENGINES = ("local", "dask")
@@ -71,7 +72,8 @@ ROW_DOC = {
     "kind": "'vertex' or 'uniform'",
     "seed": "first 32-bit word of the draw's SeedSequence state (reproduces its draw)",
     "z.<key>[<i>]": "box coordinate in [-1, 1] of each uncertain parameter component",
-    "true.<key>[<i>]": "the simulated (true) value of that component (SI: m, kg, -)",
+    "true.<key>[<i>]": "the simulated (true) value of that component (SI: m, kg, N, -); "
+                       "nominal for the dimensions of unsimulated_dims",
     "outcome": "the executor's outcome (success, mode_broken, fault, ...; 'error' if the draw "
                "raised something else)",
     "reason": "the executor's reason (one line)",
@@ -160,12 +162,20 @@ def draw_specs(n_dims: int, draws: int, seed: int) -> list[DrawSpec]:
     return [draw_spec(n_dims, i, seed) for i in range(draws)]
 
 
+def unsimulated_dims(scenario: Mapping) -> list[str]:
+    """Box dimensions the campaign draws but the simulator keeps nominal: object vertices.
+    The simulator starts the object at the plan's start pose; a different polygon would need
+    that pose re-solved against the start mode's contacts (a shorter S2 peg starts 1.5 mm off
+    the wall), which it does not do, so the draw would test the placement, not the plan."""
+    return [n for n in dim_names(scenario) if n.startswith("object.vertices.")]
+
+
 def sim_parameters(scenario: Mapping, start_grasp, z) -> tuple[dict, dict, dict]:
     """The true parameters at box coordinates ``z`` of the plan's scenario dict:
     (SimOptions keyword arguments, the true scenario dict for the simulator, the true value of
     every box component by :func:`dim_names`). Grasp offsets are added to ``start_grasp`` (the
-    plan's start grasp estimate, object frame, m); vertex and grip-force uncertainty change the
-    scenario handed to the simulator."""
+    plan's start grasp estimate, object frame, m); grip-force uncertainty changes the scenario
+    handed to the simulator; vertex uncertainty is not simulated (:func:`unsimulated_dims`)."""
     scn = scenario_from_dict(scenario)
     dims = uncertainty_dims(scn)
     pb = param_batch(scn, np.asarray(z, dtype=float).reshape(1, len(dims)))
@@ -192,10 +202,9 @@ def sim_parameters(scenario: Mapping, start_grasp, z) -> tuple[dict, dict, dict]
         elif d.key == "grasp.force":
             true_scn["grasp"]["force"] = max(scn.grasp.force + dz, 1e-9)
             values[names[j]] = true_scn["grasp"]["force"]
-        elif d.key.startswith("object.vertices."):
+        elif d.key.startswith("object.vertices."):  # drawn, not simulated: unsimulated_dims
             v = int(d.key.split(".")[2])
-            true_scn["object"]["vertices"][v][d.index] = float(pb.verts[0, v, d.index])
-            values[names[j]] = float(pb.verts[0, v, d.index])
+            values[names[j]] = float(scn.object.vertices_array[v, d.index])
         elif d.key.startswith(("surfaces.", "corners.")):
             values[names[j]] = friction[d.key.split(".")[1]]
         else:  # pragma: no cover - param_batch knows no other keys either
@@ -481,6 +490,7 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
         "startup_s": info.get("startup_s", 0.0),
         "plan_robust": bool(plan.get("robust")), "scenario": plan["scenario"].get("name"),
         "rows_file": rows_file.name, "versions": _versions(),
+        "not_simulated": unsimulated_dims(plan["scenario"]),
     }
     figure = _figure(out, rows, names, _half_widths(plan["scenario"]))
     summary["figure"] = figure
