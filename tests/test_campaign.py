@@ -264,6 +264,13 @@ def test_bad_options_one_line_exit_2(plans, tmp_path, capsys, args, message):
     assert not out.exists()
 
 
+def test_cli_bounds_are_the_library_bounds():
+    import rrt_inhand.cli.campaign as cli
+    import rrt_inhand.experiments.campaign as lib
+
+    assert (cli.MAX_DRAWS, cli.MAX_WORKERS) == (lib.MAX_DRAWS, lib.MAX_WORKERS) == (100_000, 64)
+
+
 def test_bad_output_dir_or_plan_exit_2(plans, tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")

@@ -70,7 +70,8 @@ DASK_WINDOW_MIN, DASK_WINDOW_PER_WORKER = 64, 8  # draws in flight: max(MIN, PER
 ROW_DOC = {
     "draw": "draw index (0 .. draws-1; the first 2^D are the box vertices)",
     "kind": "'vertex' or 'uniform'",
-    "seed": "first 32-bit word of the draw's SeedSequence state (reproduces its draw)",
+    "seed": "first 32-bit word of the draw's SeedSequence state (a fingerprint: the draw "
+            "itself is SeedSequence(campaign seed, spawn_key=(draw,)))",
     "z.<key>[<i>]": "box coordinate in [-1, 1] of each uncertain parameter component",
     "true.<key>[<i>]": "the simulated (true) value of that component (SI: m, kg, N, -); "
                        "nominal for the dimensions of unsimulated_dims",
