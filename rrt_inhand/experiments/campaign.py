@@ -476,8 +476,20 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
         journal = out / "draws.partial.jsonl"
         rows, counts, stop = _collect(rows_of(plan, specs), journal, cfg.draws, cb, t0)
         wall = time.perf_counter() - t0  # to the last row (not the cluster's shutdown)
+        # written before the cluster shuts down: a second Ctrl-C there loses no rows
+        summary = _finish(out, plan, cfg, names, rows, counts, stop, wall, info)
+    if stop is not None and not isinstance(stop, KeyboardInterrupt):
+        raise stop
+    return summary
+
+
+def _finish(out: Path, plan: dict, cfg: CampaignConfig, names: list[str], rows: list[dict],
+            counts: dict[str, int], stop: BaseException | None, wall: float,
+            info: dict) -> dict:
+    """Write the rows, the figure and ``summary.json`` (removing the journal); the summary."""
     rows.sort(key=lambda r: r["draw"])
     rows_file = _write_rows(out, rows)
+    half_widths = _half_widths(plan["scenario"])
     summary = {
         "engine": cfg.engine, "workers": info.get("workers"), "scheduler": cfg.scheduler,
         "robot": cfg.robot, "seed": cfg.seed, "draws": len(rows), "draws_requested": cfg.draws,
@@ -486,19 +498,16 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
         "success_rate": (counts.get("success", 0) / len(rows)) if rows else None,
         "counts": dict(sorted(counts.items())),
         "vertex_draws": sum(1 for r in rows if r["kind"] == "vertex"),
-        "box": {n: hw for n, hw in zip(names, _half_widths(plan["scenario"]), strict=True)},
+        "box": dict(zip(names, half_widths, strict=True)),
+        "not_simulated": unsimulated_dims(plan["scenario"]),
         "wall_time_s": wall, "draws_per_s": len(rows) / wall if wall > 0 else None,
         "startup_s": info.get("startup_s", 0.0),
         "plan_robust": bool(plan.get("robust")), "scenario": plan["scenario"].get("name"),
         "rows_file": rows_file.name, "versions": _versions(),
-        "not_simulated": unsimulated_dims(plan["scenario"]),
+        "figure": _figure(out, rows, names, half_widths),
     }
-    figure = _figure(out, rows, names, _half_widths(plan["scenario"]))
-    summary["figure"] = figure
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    journal.unlink(missing_ok=True)
-    if stop is not None and not isinstance(stop, KeyboardInterrupt):
-        raise stop
+    (out / "draws.partial.jsonl").unlink(missing_ok=True)
     return summary
 
 
