@@ -173,7 +173,7 @@ def test_engines_agree_row_for_row(campaigns):
     assert naive_local == naive_dask[:N_LOCAL]  # every value, bit for bit
     assert [r["kind"] for r in naive_local] == ["vertex"] * 16 + ["uniform"] * (N_LOCAL - 16)
     # rows that ran the whole plan and rows that stopped at the break are both compared
-    assert {r["outcome"] for r in naive_local} >= {"success", "mode_broken"}
+    assert {r["mode_kept"] for r in naive_local} == {True, False}
     # (the robust rows of a 1-worker LocalCluster: test_ctrl_c_cancels_and_keeps_finished_rows)
 
 
@@ -183,20 +183,23 @@ def test_robust_plan_keeps_its_mode_and_naive_does_not(campaigns):
     assert 0.05 ** (1 / N_CLAIM) >= 0.95 > 0.05 ** (1 / (N_CLAIM - 1))
     rs, robust, _ = campaigns["robust-dask"]
     ns, naive, _ = campaigns["naive-dask"]
-    k_r = sum(r["outcome"] == "success" for r in robust)
-    k_n = sum(r["outcome"] == "success" for r in naive)
+    # "keeps its mode": mode_kept (the executor may also judge the task: success or not)
+    k_r = sum(r["mode_kept"] is True for r in robust)
+    k_n = sum(r["mode_kept"] is True for r in naive)
     assert k_r / N_CLAIM >= 0.95, rs["counts"]
     assert k_n < k_r, ns["counts"]
+    assert rs["mode_kept_rate"] == k_r / N_CLAIM and ns["mode_kept_rate"] == k_n / N_CLAIM
     # and not by chance: one-sided Fisher exact test on the 2 x 2 table
     p = fisher_exact([[k_r, N_CLAIM - k_r], [k_n, N_CLAIM - k_n]], alternative="greater")[1]
     assert p < 1e-3
     # kept mode: contact slip within the executor's 1 mm tolerance, no separation over 0.5 mm
-    for r in robust:
-        if r["outcome"] == "success":
+    for r in robust + naive:
+        if r["mode_kept"]:
             assert r["contact_slip_m"] <= 1e-3 and r["separation_m"] <= 5e-4
-            assert r["setpoints_sent"] > 500
-    assert all(r["contact_slip_m"] > 1e-3 or r["separation_m"] > 5e-4
-               for r in naive if r["outcome"] == "mode_broken")
+            assert r["setpoints_sent"] == r["setpoints_total"] > 500
+        else:
+            assert r["outcome"] == "mode_broken"
+            assert r["contact_slip_m"] > 1e-3 or r["separation_m"] > 5e-4
 
 
 def test_outputs(campaigns):
@@ -232,6 +235,7 @@ def test_figure_shows_the_success_fraction_per_cell(campaigns):
     images = {im.get_gid(): im for ax in fig.axes for im in ax.get_images()}
     assert len(images) == 6
     ok = np.array([r["outcome"] == "success" for r in rows])
+    assert 0 < ok.sum() < len(rows)
     for i, j in [(0, 1), (2, 3)]:
         zi = np.array([r[f"z.{names[i]}"] for r in rows])
         zj = np.array([r[f"z.{names[j]}"] for r in rows])

@@ -76,9 +76,10 @@ def run(args) -> int:
               "starts the object at the planned pose; see docs/campaigns.md)", file=sys.stderr)
     summary = run_campaign(plan, args.out, cfg, progress=progress("campaign"))
     counts = ", ".join(f"{k} {v}" for k, v in summary["counts"].items()) or "none"
-    rate = summary["success_rate"]
+    rate, kept = summary["success_rate"], summary["mode_kept_rate"]
     print(f"draws {summary['draws']}/{summary['draws_requested']}  success rate "
-          f"{'-' if rate is None else f'{rate:.3f}'}  ({counts})  "
+          f"{'-' if rate is None else f'{rate:.3f}'}  mode kept "
+          f"{'-' if kept is None else f'{kept:.3f}'}  ({counts})  "
           f"{summary['wall_time_s']:.1f} s, {summary['draws_per_s'] or 0:.2f} draws/s")
     print(f"wrote {args.out}/{summary['rows_file']} and {args.out}/summary.json", file=sys.stderr)
     if summary["interrupted"]:

@@ -41,7 +41,7 @@ import numpy as np
 
 from contact_modes.cones import param_batch, uncertainty_dims
 from contact_modes.errors import ContactModesError
-from rrt_inhand.errors import RobotError, RrtInhandError, ScenarioError, UsageError
+from rrt_inhand.errors import RobotError, RrtInhandError, UsageError
 from rrt_inhand.formats.files import atomic_write
 from rrt_inhand.formats.scenario import scenario_from_dict
 
@@ -55,6 +55,7 @@ __all__ = [
     "draw_specs",
     "read_rows",
     "run_campaign",
+    "mode_kept",
     "run_draw",
     "sim_parameters",
     "unsimulated_dims",
@@ -83,7 +84,8 @@ ROW_DOC = {
     "angle_error_deg": "final object angle minus the planned one (deg)",
     "in_hand_slip_x_m, in_hand_slip_y_m": "measured in-hand slip of the grasp, object frame (m)",
     "in_hand_slip_error_m": "|measured - planned in-hand slip| (m)",
-    "setpoints_sent": "setpoints streamed before the end or the stop",
+    "setpoints_sent, setpoints_total": "setpoints streamed before the end or the stop; in all",
+    "mode_kept": "the mode held over the whole plan (mode_kept(); None: object not observed)",
 }
 
 Progress = Callable[[int, int, str], None]
@@ -238,7 +240,23 @@ def _row(spec: DrawSpec, names: list[str], values: dict, report, outcome: str,
     row["in_hand_slip_error_m"] = (None if slip is None or planned is None else
                                    float(math.dist(slip, planned)))
     row["setpoints_sent"] = int(getattr(r, "setpoints_sent", 0) or 0)
+    row["setpoints_total"] = int(getattr(r, "setpoints_total", 0) or 0)
+    row["mode_kept"] = mode_kept(row)
     return row
+
+
+def mode_kept(row: Mapping) -> bool | None:
+    """Did the contact mode hold over the whole plan? True when every setpoint was sent, the
+    object was observed and the outcome is not ``mode_broken`` (whatever the executor then
+    says about the task: ``success``, ``task_missed``, ...); None when the robot observed no
+    object; False otherwise (broken, stopped, refused, faulted)."""
+    if row["outcome"] == "mode_broken":
+        return False
+    if row["setpoints_total"] == 0 or row["setpoints_sent"] < row["setpoints_total"]:
+        return False
+    if row["separation_m"] is None:
+        return None
+    return True
 
 
 def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
@@ -257,10 +275,12 @@ def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
     try:
         report = execute(plan, true_scn, driver)
         return _row(spec, names, values, report, str(report.outcome), report.reason)
-    except RobotError as exc:
+    except RrtInhandError as exc:  # a fault (RobotError), a refused plan, ...: its report
         rep = getattr(exc, "report", None)
-        return _row(spec, names, values, rep, "fault", str(exc))
-    except (ScenarioError, ContactModesError, ValueError, ArithmeticError,
+        outcome = getattr(rep, "outcome", None) or (
+            "fault" if isinstance(exc, RobotError) else "error")
+        return _row(spec, names, values, rep, str(outcome), str(exc))
+    except (ContactModesError, ValueError, ArithmeticError,
             LookupError) as exc:  # a draw the simulator cannot build, or a bug: keep going
         return _row(spec, names, values, None, "error", f"{type(exc).__name__}: {exc}")
     finally:
@@ -496,6 +516,7 @@ def _finish(out: Path, plan: dict, cfg: CampaignConfig, names: list[str], rows: 
         "interrupted": isinstance(stop, KeyboardInterrupt),
         "failed": None if isinstance(stop, KeyboardInterrupt | None) else str(stop),
         "success_rate": (counts.get("success", 0) / len(rows)) if rows else None,
+        "mode_kept_rate": (sum(r["mode_kept"] is True for r in rows) / len(rows)) if rows else None,
         "counts": dict(sorted(counts.items())),
         "vertex_draws": sum(1 for r in rows if r["kind"] == "vertex"),
         "box": dict(zip(names, half_widths, strict=True)),

@@ -2,7 +2,8 @@
 
 Each panel is the projection of all draws onto two box coordinates (``z`` in [-1, 1]): the
 background is the success fraction of the draws in each cell of a ``bins x bins`` grid (grey:
-no draw), the markers are the draws (circle: success, cross: any other outcome). Matplotlib
+no draw), the markers are the draws (circle: success; triangle: the mode held but the outcome
+is not success, e.g. the task was missed; cross: anything else, e.g. the mode broke). Matplotlib
 objects only (no pyplot state), like :mod:`viz.figures`.
 """
 
@@ -45,6 +46,8 @@ def success_figure(rows: list[dict], names: list[str], bins: int = 4,
     hw = list(half_widths) if half_widths is not None else [None] * len(names)
     z = np.array([[float(r[f"z.{n}"]) for n in names] for r in rows]).reshape(len(rows), len(names))
     ok = np.array([r["outcome"] == "success" for r in rows], dtype=bool)
+    held = np.array([r.get("mode_kept") is True for r in rows], dtype=bool) & ~ok
+    other = ~ok & ~held
     pairs = list(itertools.combinations(range(len(names)), 2))[:MAX_PANELS] or [(0, 0)]
     cols = min(3, len(pairs))
     nrows = -(-len(pairs) // cols)
@@ -61,7 +64,9 @@ def success_figure(rows: list[dict], names: list[str], bins: int = 4,
                        cmap=cmap, aspect="auto", gid=f"grid:{names[i]}|{names[j]}")
         ax.scatter(zi[ok], zj[ok], s=14, marker="o", facecolors="none", edgecolors="k",
                    linewidths=0.7, gid="draws:success")
-        ax.scatter(zi[~ok], zj[~ok], s=16, marker="x", c="k", linewidths=0.9,
+        ax.scatter(zi[held], zj[held], s=16, marker="^", facecolors="none", edgecolors="k",
+                   linewidths=0.7, gid="draws:mode-kept")
+        ax.scatter(zi[other], zj[other], s=16, marker="x", c="k", linewidths=0.9,
                    gid="draws:other")
         ax.set_xlim(-1.05, 1.05)
         ax.set_ylim(-1.05, 1.05)
@@ -71,7 +76,8 @@ def success_figure(rows: list[dict], names: list[str], bins: int = 4,
     if im is not None:
         fig.colorbar(im, ax=fig.axes, shrink=0.8, label="success fraction")
     fig.suptitle(f"success over the uncertainty box: {int(ok.sum())} of {len(rows)} draws "
-                 "(o success, x other)", fontsize=10)
+                 f"(o success; ^ mode kept, task missed or unjudged: {int(held.sum())}; "
+                 f"x other: {int(other.sum())})", fontsize=10)
     return fig
 
 
