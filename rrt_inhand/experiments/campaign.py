@@ -273,7 +273,8 @@ def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
         raise UsageError(f"robot must be 'sim', got {robot!r}")
     driver = open_driver("sim", **options)
     try:
-        report = execute(plan, true_scn, driver)
+        # check=False: run_campaign ran the pre-flight check once for all draws
+        report = execute(plan, true_scn, driver, check=False)
         return _row(spec, names, values, report, str(report.outcome), report.reason)
     except RrtInhandError as exc:  # a fault (RobotError), a refused plan, ...: its report
         rep = getattr(exc, "report", None)
@@ -477,11 +478,14 @@ def run_campaign(plan: Mapping, out_dir: str | Path, cfg: CampaignConfig,
                  progress: Progress | None = None) -> dict:
     """Run the campaign of ``plan`` (the plan JSON dict) and write ``out_dir``; the summary
     (also ``summary.json``). Ctrl-C stops it early and keeps the finished rows."""
+    from rrt_inhand.execution.check import check_plan
     from rrt_inhand.formats.plan import plan_from_dict
 
-    plan = plan_from_dict(plan).to_dict()  # validated; plain JSON types only
+    parsed = plan_from_dict(plan)
     out = Path(out_dir)
     check_out_dir(out)
+    check_plan(parsed)  # the executor's pre-flight check, once: PlanRefused before any work
+    plan = parsed.to_dict()  # plain JSON types only
     names = dim_names(plan["scenario"])
     if not names:
         raise UsageError("the plan's scenario has no uncertainty box ([uncertainty] is empty): "
