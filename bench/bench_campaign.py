@@ -58,14 +58,16 @@ def main() -> None:
           f"{os.cpu_count()} CPUs, load average {load0[0]:.1f} before, {load1[0]:.1f} after, "
           f"{time.perf_counter() - t0:.0f} s in all")
     print()
-    print("| engine | workers | draws | wall s | startup s | draws/s | steady draws/s | success |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| engine | workers | draws | wall s | startup s | draws/s | steady draws/s | mode kept "
+          "| success |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for engine, workers, s, _ in results:
         steady = s["draws"] / max(s["wall_time_s"] - s["startup_s"], 1e-9)
         ok = s["counts"].get("success", 0)
+        kept = round(s["mode_kept_rate"] * s["draws"])
         print(f"| {engine} | {workers} | {s['draws']} | {s['wall_time_s']:.1f} | "
               f"{s['startup_s']:.1f} | {s['draws_per_s']:.2f} | {steady:.2f} | "
-              f"{ok}/{s['draws']} |")
+              f"{kept}/{s['draws']} | {ok}/{s['draws']} |")
     print()
     print(f"rows identical across the three configurations: {'yes' if same else 'NO'}")
 
