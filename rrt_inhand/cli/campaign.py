@@ -30,22 +30,22 @@ scheduler_address.__name__ = "address"
 def register(sub) -> None:
     s = sub.add_parser("campaign", help="execute a plan over its uncertainty box (Monte Carlo, "
                        "local or on Dask)")
-    s.add_argument("plan", help="plan JSON (rrt-inhand plan ... --out P.json)")
-    s.add_argument("--draws", type=integer(1, MAX_DRAWS), required=True,
+    s.add_argument("plan", metavar="PLAN", help="plan JSON (rrt-inhand plan ... --out P.json)")
+    s.add_argument("--draws", type=integer(1, MAX_DRAWS), required=True, metavar="N",
                    help=f"number of draws (1 to {MAX_DRAWS}; the box vertices come first)")
     s.add_argument("--engine", choices=("local", "dask"), default="local",
                    help="local: in this process (default); dask: a LocalCluster or --scheduler")
-    s.add_argument("--scheduler", type=scheduler_address, default=None,
+    s.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDR",
                    help="address of a running dask scheduler (tcp://HOST:PORT); implies "
                         "--engine dask and starts no LocalCluster")
-    s.add_argument("--workers", type=integer(1, MAX_WORKERS), default=None,
+    s.add_argument("--workers", type=integer(1, MAX_WORKERS), default=None, metavar="K",
                    help=f"LocalCluster worker processes, 1 thread each (1 to {MAX_WORKERS}; "
                         "default 2)")
-    s.add_argument("--seed", type=seed, default=0, help="campaign seed (0 to 2^32-1; default 0)")
+    s.add_argument("--seed", type=seed, default=0, metavar="S", help="campaign seed (0 to 2^32-1; default 0)")
     s.add_argument("--robot", choices=("sim",), default="sim",
                    help="the MuJoCo simulated robot (the only one a campaign can vary)")
-    s.add_argument("--out", required=True, type=Path,
-                   help="new directory for draws.parquet (or .csv), summary.json, success_box.png")
+    s.add_argument("--out", required=True, type=Path, metavar="DIR",
+                   help="directory (created) for for draws.parquet (or .csv), summary.json, success_box.png")
     s.set_defaults(func=run)
 
 
