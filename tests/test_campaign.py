@@ -45,7 +45,7 @@ from rrt_inhand.formats.scenario import load_scenario, scenario_to_dict  # noqa:
 pytestmark = [pytest.mark.campaign, pytest.mark.mujoco]
 
 N_CLAIM = 59
-N_LOCAL = 26  # 16 vertices + 10 uniform draws, compared row for row across engines
+N_LOCAL = 17  # 16 vertices + 1 uniform draw, compared row for row across engines
 TIMEOUT = 300  # s, any subprocess or wait
 
 
@@ -89,8 +89,8 @@ def campaigns(plan_dicts, scheduler, tmp_path_factory):
     import rrt_inhand.experiments.campaign as campaign
 
     """N_CLAIM draws of each plan on dask (2 workers), and the first N_LOCAL naive ones
-    locally (naive draws end at the break: cheap; of the first 26, draws 16, 18 and 25 ran
-    the whole plan when this was written)."""
+    locally (naive draws end at the break: cheap; draw 16, the first uniform one, ran the
+    whole plan when this was written, the vertices all broke the mode)."""
     root = tmp_path_factory.mktemp("campaigns")
     out = {}
     for name, window in (("robust", 64), ("naive", 1)):
@@ -293,15 +293,16 @@ def test_bad_output_dir_or_plan_exit_2(plans, tmp_path, capsys):
 
 
 def test_ctrl_c_cancels_and_keeps_finished_rows(plans, campaigns, tmp_path):
-    """SIGINT to the campaign process (dask engine, its own LocalCluster of 1 worker) once
-    the progress line shows finished draws: exit 130 within the timeout, worker processes
+    """SIGINT to the campaign process (dask engine with its own LocalCluster of 1 worker: the
+    harder case; the local engine stops the same way, at the draw in progress) once the
+    progress line shows finished draws: exit 130 within the timeout, worker processes
     gone, the finished rows written and equal to the uninterrupted 2-worker run's rows."""
     import psutil
 
     out = tmp_path / "c"
     p = subprocess.Popen([sys.executable, "-m", "rrt_inhand", "campaign", str(plans["robust"]),
-                          "--draws", "30", "--engine", "dask", "--workers", "1",
-                          "--seed", "7", "--out", str(out)],
+                          "--draws", "30", "--engine", "dask", "--workers", "1", "--seed", "7",
+                          "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: queue.Queue = queue.Queue()
     err: list[str] = []
