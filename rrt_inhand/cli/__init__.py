@@ -41,7 +41,7 @@ from rrt_inhand.errors import (
 
 # command modules, in the order of ``--help``
 COMMANDS = ("scenarios", "cone", "modes", "plan", "certify", "show", "view", "figure", "execute",
-            "robot_server", "reproduce", "campaign")
+            "robot_server", "franka_sim", "reproduce", "campaign")
 
 
 def build_parser() -> Parser:

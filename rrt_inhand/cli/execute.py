@@ -19,12 +19,20 @@ from rrt_inhand.cli._args import (
     length_m,
     output_path,
 )
+from rrt_inhand.formats.limits import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
 
 
 def register(sub) -> None:
     s = sub.add_parser("execute", help="stream a plan to a robot (MuJoCo-simulated by default)")
     s.add_argument("plan")
-    s.add_argument("--robot", default="sim", help="sim (default), kinematic or tcp://HOST:PORT")
+    s.add_argument("--robot", default="sim",
+                   help="sim (default), kinematic, tcp://HOST:PORT or franka://HOST")
+    s.add_argument("--task-frame", metavar="FRAME.toml",
+                   help="franka: where the plan's world sits in the robot base frame "
+                        "(default: the built-in FR3 frame; docs/franka.md)")
+    s.add_argument("--dry-run", action="store_true",
+                   help="franka: map and check the trajectory, print it (JSON, base frame; "
+                        "--report gets every sample) and exit without connecting")
     s.add_argument("--report", type=output_path(".json"), help="write the execution report (JSON)")
     s.add_argument("--render", type=output_path(".html"),
                    help="write a meshcat page of the executed motion (sim)")
@@ -36,12 +44,12 @@ def register(sub) -> None:
                    help="simulated object's real mass (kg)")
     s.add_argument("--true-friction", action="append", metavar="NAME=MU",
                    help="real friction of a surface/corner (or 'grasp'); repeatable")
-    s.add_argument("--rate", type=bounded(1.0, MAX_RATE_HZ, what=" Hz"), default=250.0,
+    s.add_argument("--rate", type=bounded(1.0, MAX_RATE_HZ, what=" Hz"), default=DEFAULT_RATE_HZ,
                    help="setpoint rate (Hz, 1 to 2000)")
     s.add_argument("--max-speed", type=bounded(0.0, MAX_SPEED, lo_open=True, what=" m/s"),
-                   default=0.01, help="m/s")
+                   default=DEFAULT_MAX_SPEED, help="m/s")
     s.add_argument("--max-accel", type=bounded(0.0, MAX_ACCEL, lo_open=True, what=" m/s^2"),
-                   default=0.1, help="m/s^2")
+                   default=DEFAULT_MAX_ACCEL, help="m/s^2")
     s.set_defaults(func=run)
 
 
@@ -112,6 +120,18 @@ def _true_options(args, scenario) -> dict:
     return options
 
 
+def _franka_options(args) -> dict:
+    from rrt_inhand.errors import UsageError
+
+    if not args.robot.startswith("franka://"):
+        if args.task_frame or args.dry_run:
+            raise UsageError("--task-frame and --dry-run only apply to --robot franka://HOST")
+        return {}
+    from rrt_inhand.execution.franka import load_task_frame
+
+    return {"task_frame": load_task_frame(args.task_frame)}
+
+
 def _progress_printer(observations: list):
     tty = sys.stderr.isatty()
 
@@ -162,11 +182,13 @@ def run(args) -> int:
 
     check_distinct([args.report, args.render], [args.plan])
     plan = load_plan(args.plan)
-    options = _true_options(args, plan.scenario)
+    options = _true_options(args, plan.scenario) | _franka_options(args)
     try:
         driver = open_driver(args.robot, **options)
     except ValueError as exc:
         raise UsageError(f"--robot: {exc}") from None
+    if args.dry_run:
+        return _dry_run(args, plan, driver)
     observations: list = []
     report = _run_on(args, plan, driver, observations)
     _write_report(args.report, report)
@@ -184,6 +206,27 @@ def run(args) -> int:
         what = "contact mode broken" if report.outcome == "mode_broken" else "task missed"
         print(f"rrt-inhand: {what}: {report.reason}", file=sys.stderr)
     return EXIT_BY_OUTCOME[report.outcome]
+
+
+def _dry_run(args, plan, driver) -> int:
+    """Map and check the whole trajectory (``RobotError``: refused), print it, no robot."""
+    import json
+
+    from rrt_inhand.execution import trajectory_from_plan
+    from rrt_inhand.formats.files import atomic_write
+
+    traj = trajectory_from_plan(plan.to_dict(), rate_hz=args.rate, max_speed=args.max_speed,
+                                max_accel=args.max_accel)
+    mapped = driver.prepare(traj).to_dict()
+    mapped["task_frame"] = driver.tf.to_dict()
+    mapped["limits"] = driver.flimits.to_dict()
+    mapped["duration"] = float(traj.duration)
+    if args.report:
+        atomic_write(args.report, json.dumps(mapped, indent=2) + "\n")
+    samples = mapped.pop("samples")
+    mapped["samples"] = len(samples)
+    print(json.dumps(mapped, indent=2))
+    return EXIT_OK
 
 
 def _print_report(report) -> None:

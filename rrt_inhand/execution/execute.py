@@ -52,6 +52,7 @@ from rrt_inhand.execution.check import check_plan
 from rrt_inhand.execution.driver import Driver, RobotState, Setpoint, StartPose
 from rrt_inhand.execution.inputs import ContactSpec, PlanSpec, as_scenario, rot
 from rrt_inhand.execution.trajectory import Trajectory, time_parameterise
+from rrt_inhand.formats.limits import DEFAULT_MAX_ACCEL, DEFAULT_MAX_SPEED, DEFAULT_RATE_HZ
 from rrt_inhand.formats.plan import Plan, plan_from_dict
 from rrt_inhand.formats.scenario import scenario_to_dict
 
@@ -468,9 +469,9 @@ def execute(
     driver: Driver,
     *,
     check: bool = True,
-    rate_hz: float = 250.0,
-    max_speed: float = 0.01,
-    max_accel: float = 0.1,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    max_speed: float = DEFAULT_MAX_SPEED,
+    max_accel: float = DEFAULT_MAX_ACCEL,
     trajectory: Trajectory | None = None,
     slip_tolerance: float = 1e-3,
     gap_tolerance: float = 5e-4,
@@ -512,7 +513,12 @@ def execute(
             raise _refused(spec, traj, exc) from None
     start = StartPose(angle=spec.start.angle, grasp=spec.start.grasp,
                       gripper_world=spec.start.gripper_world)
+    prepare = getattr(driver, "prepare", None)
     try:
+        if callable(prepare):
+            # A driver that runs the whole trajectory as one motion (franka) maps and checks
+            # it before anything moves: its connect already moves (grasp, pre-load).
+            prepare(traj)
         run.last = driver.connect(scenario_to_dict(sc), start)
         _check_limits(traj, driver)
     except RobotError as exc:
