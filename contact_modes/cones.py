@@ -19,6 +19,7 @@ import numpy as np
 from scipy import optimize
 
 from . import _kernel as K
+from . import sound as SB
 from .errors import ModeError, ScenarioError
 from .geometry import Vec2
 from .modes import ContactMode, VertexContact
@@ -320,6 +321,131 @@ def vertex_oracle(scn: Scenario, mode: ContactMode | None = None) -> ConeOracle:
     return _oracle(scn, mode or scn.mode, "vertices")
 
 
+# ------------------------------------------------------------------------------------------
+# the sound robust cone (docs/robust-cones.md)
+# ------------------------------------------------------------------------------------------
+
+SOUND_TOL = math.radians(0.03)  # certified gap per edge: at most this much narrower than the truth
+SOUND_BUDGET = 600              # sub-boxes per edge before giving up (then: empty, "not certified")
+SOUND_SAFETY = 1e-9             # rad, covers floating-point rounding of the bounds (not rigorous)
+
+
+def _base_layout(scn: Scenario):
+    """Nominal base parameters, their box dimension (-1 if certain) and half-widths, laid out
+    as in :mod:`contact_modes.sound`: gx gy (offset) cx cy m mu_g N_g, vertices, mus."""
+    verts = scn.object.vertices_array
+    nv, ns, nc = len(verts), len(scn.surfaces), len(scn.corners)
+    base0 = np.concatenate([[0.0, 0.0], np.array(scn.object.com, float),
+                            [scn.object.mass, scn.grasp.friction, scn.grasp.force],
+                            verts.reshape(-1),
+                            [s.friction for s in scn.surfaces], [c.friction for c in scn.corners]])
+    bdim = np.full(base0.shape[0], -1, dtype=np.int64)
+    bhw = np.zeros(base0.shape[0])
+    snames = [s.name for s in scn.surfaces]
+    cnames = [c.name for c in scn.corners]
+    for j, d in enumerate(uncertainty_dims(scn)):
+        parts = d.key.split(".")
+        if d.key == "grasp.position":
+            k = d.index
+        elif d.key == "object.com":
+            k = 2 + d.index
+        elif d.key == "object.mass":
+            k = 4
+        elif d.key == "grasp.friction":
+            k = 5
+        elif d.key == "grasp.force":
+            k = 6
+        elif parts[:2] == ["object", "vertices"]:
+            k = 7 + 2 * int(parts[2]) + d.index
+        elif parts[0] == "surfaces":
+            k = 7 + 2 * nv + snames.index(parts[1])
+        elif parts[0] == "corners":
+            k = 7 + 2 * nv + ns + cnames.index(parts[1])
+        else:  # pragma: no cover - Scenario validates the keys
+            raise ValueError(d.key)
+        bdim[k] = j
+        bhw[k] = d.half_width
+    return base0, bdim, bhw, nv, ns, nc
+
+
+class SoundOracle:
+    """Sound robust cone of one mode, queried per state (the planners' hot path).
+
+    Each edge is its certified worst case over the whole uncertainty box (branch and bound with
+    interval derivatives of the closed forms, :mod:`contact_modes.sound`): never wider than the
+    cone of any box point, at most ``tol`` narrower per edge. Same interface as
+    :class:`ConeOracle`. Nothing is cached across states.
+    """
+
+    def __init__(self, scn: Scenario, mode: ContactMode, tol: float = SOUND_TOL,
+                 budget: int = SOUND_BUDGET) -> None:
+        self.scenario = scn
+        self.mode = mode
+        self.tol = float(tol)
+        self.budget = int(budget)
+        self.vertices = ConeOracle(scn, mode, box_vertices(len(uncertainty_dims(scn))))
+        self.enc = self.vertices.enc
+        self.params = self.vertices.params
+        base0, bdim, bhw, nv, ns, nc = _base_layout(scn)
+        self.stats = np.zeros(4, dtype=np.int64)  # boxes, interval evaluations, pruned, gave up
+        self._extra = (float(scn.grasp.fingers), float(scn.grasp.kappa), base0, bdim, bhw,
+                       nv, ns, nc, len(uncertainty_dims(scn)), self.tol, self.budget, self.stats)
+
+    def __len__(self) -> int:
+        return len(self.vertices)
+
+    def _run(self, angle: float, grasp: Vec2):
+        return SB.sound_batch(float(angle), float(grasp[0]), float(grasp[1]),
+                              *self.vertices._args, *self._extra)
+
+    def intersection(self, angle: float, grasp: Vec2) -> ConeResult:
+        """The sound robust cone with the reason when it is empty."""
+        lo, hi, st, code = self._run(angle, grasp)
+        if code == SB.R_UNCERTIFIED:
+            return ConeResult(None, "robust cone not certified (a two-piece cone or the "
+                                    "search budget inside the uncertainty box); empty to stay sound")
+        if st != K.OK:
+            where = "a box vertex" if code == SB.R_OK else "an interior point of the box"
+            return ConeResult(None, f"{STATUS_TEXT[st]} (at {where})")
+        lo, hi = lo + SOUND_SAFETY, hi - SOUND_SAFETY
+        if not hi > lo:
+            return ConeResult(None, "the worst cases over the uncertainty box leave no direction")
+        lo0 = wrap_angle(lo)
+        return ConeResult(Cone(lo0, lo0 + (hi - lo)), STATUS_TEXT[K.OK])
+
+    def cone(self, angle: float, grasp: Vec2) -> Cone | None:
+        lo, hi, st, code = self._run(angle, grasp)
+        if code != SB.R_OK or st != K.OK:
+            return None
+        lo, hi = lo + SOUND_SAFETY, hi - SOUND_SAFETY
+        if not hi > lo:
+            return None
+        lo0 = wrap_angle(lo)
+        return Cone(lo0, lo0 + (hi - lo))
+
+
+@lru_cache(maxsize=256)
+def _sound(scn: Scenario, mode: ContactMode) -> SoundOracle:
+    return SoundOracle(scn, mode)
+
+
+def sound_oracle(scn: Scenario, mode: ContactMode | None = None) -> SoundOracle:
+    """Cached sound-cone oracle (the object, not its answers: per-state work is never cached)."""
+    return _sound(scn, mode or scn.mode)
+
+
+ROBUST_METHODS = ("sound", "vertex", "box")
+
+
+def robust_oracle(scn: Scenario, mode: ContactMode | None = None, method: str = "sound"):
+    """Cached robust-cone oracle: ``"sound"`` (default), ``"vertex"`` (paper eq. 13)."""
+    if method == "sound":
+        return sound_oracle(scn, mode)
+    if method == "vertex":
+        return vertex_oracle(scn, mode)
+    raise ValueError(f"robust_oracle method must be 'sound' or 'vertex', not {method!r}")
+
+
 def _args(scn: Scenario, grasp, mode):
     if not isinstance(scn, Scenario):
         raise TypeError("scenario must be a contact_modes.Scenario (see rrt_inhand.load_scenario)")
@@ -343,23 +469,29 @@ def motion_cone(scenario: Scenario, angle: float, grasp=None, mode=None) -> Cone
 
 
 def robust_motion_cone_result(scn: Scenario, angle: float, grasp=None, mode=None,
-                              method: str = "vertex") -> ConeResult:
+                              method: str = "sound") -> ConeResult:
     """Robust cone with the reason when it is empty; see :func:`robust_motion_cone`."""
     g, m = _args(scn, grasp, mode)
+    if method == "sound":
+        return sound_oracle(scn, m).intersection(angle, g)
     if method == "vertex":
         return vertex_oracle(scn, m).intersection(angle, g)
     if method == "box":
         return box_robust_cone(scn, angle, g, m)
-    raise ValueError(f"method must be 'vertex' or 'box', not {method!r}")
+    raise ValueError(f"method must be 'sound', 'vertex' or 'box', not {method!r}")
 
 
 def robust_motion_cone(scenario: Scenario, angle: float, grasp=None, mode=None,
-                       method: str = "vertex") -> Cone | None:
+                       method: str = "sound") -> Cone | None:
     """Robust motion cone (paper Sec. IV).
 
-    ``method="vertex"`` (default, the paper's eq. 13): intersection of the cones at all ``2^n``
-    vertices of the uncertainty box. ``method="box"``: conservative, each edge's worst case over
-    the whole box (MECHANICS section 7). Without uncertainty both equal the nominal cone.
+    ``method="sound"`` (default): each edge's certified worst case over the WHOLE uncertainty box,
+    never wider than the cone of any box point and at most 0.03 deg narrower per edge than the
+    true worst case (docs/robust-cones.md); empty when a box point's cone is empty (or, rarely,
+    when the certificate cannot be completed). ``method="vertex"`` (the paper's eq. 13):
+    intersection of the cones at all ``2^n`` vertices of the box; not sound (MECHANICS 7).
+    ``method="box"``: grid + L-BFGS-B worst case, unproven and slow, kept for comparison.
+    Without uncertainty all equal the nominal cone.
     """
     return robust_motion_cone_result(scenario, angle, grasp, mode, method).cone
 
@@ -449,7 +581,7 @@ class RobustCheck:
 
 def check_robust_cone(scn: Scenario, angle: float, grasp=None, mode=None, n_samples: int = 500,
                       rng: np.random.Generator | int | None = 0,
-                      method: str = "vertex") -> RobustCheck:
+                      method: str = "sound") -> RobustCheck:
     """Sample the box interior and report where a robust cone sticks out of a sample's cone.
 
     A violation is a sample whose own cone does not contain the whole robust cone (the vertex
@@ -550,6 +682,9 @@ __all__ = [
     "nominal_oracle",
     "robust_motion_cone",
     "robust_motion_cone_result",
+    "robust_oracle",
+    "sound_oracle",
+    "SoundOracle",
     "vertex_oracle",
     "wrap_angle",
 ]

@@ -1,0 +1,1186 @@
+"""Sound robust motion cones: each edge's worst case over the WHOLE uncertainty box, certified by
+branch and bound with interval forward-mode derivatives of the closed forms (docs/robust-cones.md).
+
+Numba-compiled like :mod:`contact_modes._kernel`. Notation (MECHANICS.md 3-5): box coordinates
+``z`` in ``[-1, 1]^D``; per point the cone is ``[lo(z), hi(z)]``. The lower edge's worst case is
+``max_z lo(z)``, the upper edge's ``min_z hi(z)``; we bound ``f(z) = lo(z)`` (side 0) and
+``f(z) = -hi(z)`` (side 1) from above.
+
+Interval "duals" are arrays of shape ``(D + 1, 2)``: row 0 encloses the value over a sub-box,
+rows ``1..D`` enclose the partial derivatives with respect to ``z_1..z_D`` over the sub-box
+(``[:, 0]`` lower, ``[:, 1]`` upper bound). Evaluated on a degenerate box (a point) they are the
+exact value and gradient there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _kernel as K
+
+DEBUG = False
+
+# candidate edge kinds (MECHANICS 5)
+C_END0 = 0     # psi = 0 arc end (also W* of one sliding contact)
+C_END1 = 1     # psi = pi/2 arc end
+C_ROOT = 2     # W_m = 0 point of the arc (direction -W_xy)
+C_TAN = 3      # interior extreme at a fixed psi (stationary along the arc)
+C_SLIDE = 4    # slide * t edge of one sliding contact
+C_NONE = -1
+
+# results of the certified search
+R_OK = 0
+R_EMPTY = 1        # an evaluated box point has an empty (or split) cone: the robust cone is empty
+R_UNCERTIFIED = 2  # the search ran out of its box budget: returned empty, to stay sound
+
+# slots of the model array
+S_G = 0      # 0..2 G
+S_W1 = 3     # 3..5 w1
+S_W2 = 6     # 6..8 w2
+S_E = 9      # 9..10 e_xy (e_om = omega)
+S_IF = 11    # 1 / F^2 (so 1/tau1 = S_IF, 1/tau3 = S_IF / kappa^2)
+S_VT = 12    # 12..13 slide-signed tangential EMS velocities (two sliding contacts)
+S_T = 14     # 14..15 slide * t (one sliding contact)
+NSLOT = 16
+
+
+# ------------------------------------------------------------------------------------------
+# interval arithmetic (no directed rounding: see docs/robust-cones.md, "floating point")
+# ------------------------------------------------------------------------------------------
+
+def _imul(alo, ahi, blo, bhi):
+    p1 = alo * blo
+    p2 = alo * bhi
+    p3 = ahi * blo
+    p4 = ahi * bhi
+    return min(min(p1, p2), min(p3, p4)), max(max(p1, p2), max(p3, p4))
+
+
+def _tighten(out):
+    """Intersect the value enclosure with the mean value form c + sum_i g_i u_i, |u_i| <= 1."""
+    n = out.shape[0]
+    sm = 0.0
+    for i in range(1, n - 1):
+        sm += max(abs(out[i, 0]), abs(out[i, 1]))
+    c = out[n - 1, 0]
+    if c - sm > out[0, 0]:
+        out[0, 0] = c - sm
+    if c + sm < out[0, 1]:
+        out[0, 1] = c + sm
+    return out
+
+
+def d_const(c, n):
+    out = np.zeros((n, 2))
+    out[0, 0] = c
+    out[0, 1] = c
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return out
+
+
+def d_add(a, b):
+    return a + b
+
+
+def d_sub(a, b):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 0] - b[:, 1]
+    out[:, 1] = a[:, 1] - b[:, 0]
+    c = a[n - 1, 0] - b[n - 1, 0]
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return out
+
+
+def d_scale(a, k):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    if k >= 0.0:
+        out[:, 0] = a[:, 0] * k
+        out[:, 1] = a[:, 1] * k
+    else:
+        out[:, 0] = a[:, 1] * k
+        out[:, 1] = a[:, 0] * k
+    c = a[n - 1, 0] * k
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return out
+
+
+def d_addc(a, c):
+    n = a.shape[0]
+    out = a.copy()
+    out[0, 0] += c
+    out[0, 1] += c
+    out[n - 1, 0] += c
+    out[n - 1, 1] += c
+    return out
+
+
+def d_mul(a, b):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    lo, hi = _imul(a[0, 0], a[0, 1], b[0, 0], b[0, 1])
+    out[0, 0] = lo
+    out[0, 1] = hi
+    for i in range(1, n - 1):
+        l1, h1 = _imul(a[0, 0], a[0, 1], b[i, 0], b[i, 1])
+        l2, h2 = _imul(a[i, 0], a[i, 1], b[0, 0], b[0, 1])
+        out[i, 0] = l1 + l2
+        out[i, 1] = h1 + h2
+    c = a[n - 1, 0] * b[n - 1, 0]
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return _tighten(out)
+
+
+def _isq(lo, hi):
+    if lo >= 0.0:
+        return lo * lo, hi * hi
+    if hi <= 0.0:
+        return hi * hi, lo * lo
+    return 0.0, max(lo * lo, hi * hi)
+
+
+def d_sq(a):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    lo, hi = _isq(a[0, 0], a[0, 1])
+    out[0, 0] = lo
+    out[0, 1] = hi
+    for i in range(1, n - 1):
+        l1, h1 = _imul(a[0, 0], a[0, 1], a[i, 0], a[i, 1])
+        out[i, 0] = 2.0 * l1
+        out[i, 1] = 2.0 * h1
+    c = a[n - 1, 0] * a[n - 1, 0]
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return _tighten(out)
+
+
+def d_recip(a, flag):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    lo = a[0, 0]
+    hi = a[0, 1]
+    if not (lo > 0.0 or hi < 0.0):
+        flag[0] = 1
+        return d_const(1.0, n)
+    out[0, 0] = 1.0 / hi
+    out[0, 1] = 1.0 / lo
+    q2lo, q2hi = _isq(out[0, 0], out[0, 1])  # 1 / v^2
+    for i in range(1, n - 1):
+        l1, h1 = _imul(a[i, 0], a[i, 1], q2lo, q2hi)
+        out[i, 0] = -h1
+        out[i, 1] = -l1
+    c = 1.0 / a[n - 1, 0]
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return _tighten(out)
+
+
+def d_div(a, b, flag):
+    return d_mul(a, d_recip(b, flag))
+
+
+def d_sqrt(a, flag):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    lo = a[0, 0]
+    hi = a[0, 1]
+    if not lo > 0.0:
+        flag[0] = 1
+        return d_const(1.0, n)
+    out[0, 0] = math.sqrt(lo)
+    out[0, 1] = math.sqrt(hi)
+    klo = 0.5 / out[0, 1]
+    khi = 0.5 / out[0, 0]
+    for i in range(1, n - 1):
+        l1, h1 = _imul(a[i, 0], a[i, 1], klo, khi)
+        out[i, 0] = l1
+        out[i, 1] = h1
+    c = math.sqrt(a[n - 1, 0])
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return _tighten(out)
+
+
+def d_atan(a):
+    n = a.shape[0]
+    out = np.empty_like(a)
+    out[0, 0] = math.atan(a[0, 0])
+    out[0, 1] = math.atan(a[0, 1])
+    s2lo, s2hi = _isq(a[0, 0], a[0, 1])
+    klo = 1.0 / (1.0 + s2hi)
+    khi = 1.0 / (1.0 + s2lo)
+    for i in range(1, n - 1):
+        l1, h1 = _imul(a[i, 0], a[i, 1], klo, khi)
+        out[i, 0] = l1
+        out[i, 1] = h1
+    c = math.atan(a[n - 1, 0])
+    out[n - 1, 0] = c
+    out[n - 1, 1] = c
+    return _tighten(out)
+
+
+def d_meet(a, b):
+    """Intersection of two enclosures of the same function."""
+    out = a.copy()
+    for i in range(a.shape[0]):
+        out[i, 0] = max(a[i, 0], b[i, 0])
+        out[i, 1] = min(a[i, 1], b[i, 1])
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# the model (MECHANICS 3-4) in interval duals over a sub-box
+# ------------------------------------------------------------------------------------------
+
+def _bvar(k, base0, bdim, bhw, zlo, zhi, n):
+    """Base parameter k over the sub-box: nominal + half-width * z of its dimension. Derivatives
+    are with respect to the local coordinates u = (z - centre) / radius in [-1, 1]."""
+    out = np.zeros((n, 2))
+    j = bdim[k]
+    if j < 0:
+        out[0, 0] = base0[k]
+        out[0, 1] = base0[k]
+        out[n - 1, 0] = base0[k]
+        out[n - 1, 1] = base0[k]
+    else:
+        out[0, 0] = base0[k] + bhw[k] * zlo[j]
+        out[0, 1] = base0[k] + bhw[k] * zhi[j]
+        g = bhw[k] * 0.5 * (zhi[j] - zlo[j])
+        out[j + 1, 0] = g
+        out[j + 1, 1] = g
+        c = base0[k] + bhw[k] * 0.5 * (zlo[j] + zhi[j])
+        out[n - 1, 0] = c
+        out[n - 1, 1] = c
+    return out
+
+
+def _contact(j, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv, ns, base0, bdim, bhw,
+             zlo, zhi, n, flag):
+    """Duals of the world lever arm r, inward normal n and mu of contact j (see
+    _kernel.contact_geometry). Base layout: 0 gx, 1 gy, 2 cx, 3 cy, 4 m, 5 mu_g, 6 N_g,
+    7.. vertices (x, y), then surface mus, then corner mus."""
+    if ctype[j] == 0:
+        k = cidx[j]
+        px = _bvar(7 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
+        py = _bvar(8 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
+        nx = d_const(snormal[j, 0], n)
+        ny = d_const(snormal[j, 1], n)
+        mu = _bvar(7 + 2 * nv + eidx[j], base0, bdim, bhw, zlo, zhi, n)
+    else:
+        k = cidx[j]
+        k2 = (k + 1) % nv
+        ax = _bvar(7 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
+        ay = _bvar(8 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
+        bx = _bvar(7 + 2 * k2, base0, bdim, bhw, zlo, zhi, n)
+        by = _bvar(8 + 2 * k2, base0, bdim, bhw, zlo, zhi, n)
+        dx = d_sub(bx, ax)
+        dy = d_sub(by, ay)
+        il = d_recip(d_sqrt(d_add(d_sq(dx), d_sq(dy)), flag), flag)
+        ux = d_mul(dx, il)
+        uy = d_mul(dy, il)
+        px = d_add(ax, d_scale(ux, along[j]))
+        py = d_add(ay, d_scale(uy, along[j]))
+        nx = d_sub(d_scale(uy, -c), d_scale(ux, s))
+        ny = d_sub(d_scale(ux, c), d_scale(uy, s))
+        mu = _bvar(7 + 2 * nv + ns + eidx[j], base0, bdim, bhw, zlo, zhi, n)
+    dxp = d_sub(px, gxd)
+    dyp = d_sub(py, gyd)
+    rx = d_sub(d_scale(dxp, c), d_scale(dyp, s))
+    ry = d_add(d_scale(dxp, s), d_scale(dyp, c))
+    return rx, ry, nx, ny, mu
+
+
+def _cross_m(rx, ry, fx, fy):
+    return d_sub(d_mul(rx, fy), d_mul(ry, fx))
+
+
+def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+          base0, bdim, bhw, nv, ns, zlo, zhi, flag):
+    """All model quantities over the sub-box [zlo, zhi]: array (NSLOT, D + 1, 2)."""
+    n = zlo.shape[0] + 2
+    M = np.zeros((NSLOT, n, 2))
+    c = math.cos(phi)
+    s = math.sin(phi)
+    gxd = d_addc(_bvar(0, base0, bdim, bhw, zlo, zhi, n), gx)
+    gyd = d_addc(_bvar(1, base0, bdim, bhw, zlo, zhi, n), gy)
+    cx = _bvar(2, base0, bdim, bhw, zlo, zhi, n)
+    cy = _bvar(3, base0, bdim, bhw, zlo, zhi, n)
+    ms = _bvar(4, base0, bdim, bhw, zlo, zhi, n)
+    mug = _bvar(5, base0, bdim, bhw, zlo, zhi, n)
+    fng = _bvar(6, base0, bdim, bhw, zlo, zhi, n)
+    F = d_scale(d_mul(mug, fng), fingers)
+    M[S_IF] = d_recip(d_sq(F), flag)
+    rcx = d_sub(d_scale(d_sub(cx, gxd), c), d_scale(d_sub(cy, gyd), s))
+    wg = d_scale(ms, K.G_ACC)
+    M[S_G + 1] = d_scale(wg, -1.0)
+    M[S_G + 2] = d_scale(d_mul(wg, rcx), -1.0)
+    if kind == K.KIND_STICK or kind == K.KIND_SLIDE1:
+        rx, ry, nx, ny, mu = _contact(0, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv,
+                                      ns, base0, bdim, bhw, zlo, zhi, n, flag)
+        tx = ny
+        ty = d_scale(nx, -1.0)
+        if kind == K.KIND_STICK:
+            f1x = d_add(nx, d_mul(mu, tx))
+            f1y = d_add(ny, d_mul(mu, ty))
+            f2x = d_sub(nx, d_mul(mu, tx))
+            f2y = d_sub(ny, d_mul(mu, ty))
+        else:
+            f1x = d_sub(nx, d_scale(d_mul(mu, tx), slide[0]))
+            f1y = d_sub(ny, d_scale(d_mul(mu, ty), slide[0]))
+            f2x = d_const(0.0, n)
+            f2y = d_const(0.0, n)
+            M[S_T] = d_scale(tx, slide[0])
+            M[S_T + 1] = d_scale(ty, slide[0])
+        M[S_W1] = f1x
+        M[S_W1 + 1] = f1y
+        M[S_W1 + 2] = _cross_m(rx, ry, f1x, f1y)
+        M[S_W2] = f2x
+        M[S_W2 + 1] = f2y
+        M[S_W2 + 2] = _cross_m(rx, ry, f2x, f2y)
+        M[S_E] = d_scale(ry, omega)
+        M[S_E + 1] = d_scale(rx, -omega)
+        M[S_VT] = d_const(1.0, n)
+        M[S_VT + 1] = d_const(1.0, n)
+        return M
+    r1x, r1y, n1x, n1y, mu1 = _contact(0, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv,
+                                       ns, base0, bdim, bhw, zlo, zhi, n, flag)
+    r2x, r2y, n2x, n2y, mu2 = _contact(1, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv,
+                                       ns, base0, bdim, bhw, zlo, zhi, n, flag)
+    t1x = n1y
+    t1y = d_scale(n1x, -1.0)
+    t2x = n2y
+    t2y = d_scale(n2x, -1.0)
+    f1x = d_sub(n1x, d_scale(d_mul(mu1, t1x), slide[0]))
+    f1y = d_sub(n1y, d_scale(d_mul(mu1, t1y), slide[0]))
+    f2x = d_sub(n2x, d_scale(d_mul(mu2, t2x), slide[1]))
+    f2y = d_sub(n2y, d_scale(d_mul(mu2, t2y), slide[1]))
+    M[S_W1] = f1x
+    M[S_W1 + 1] = f1y
+    M[S_W1 + 2] = _cross_m(r1x, r1y, f1x, f1y)
+    M[S_W2] = f2x
+    M[S_W2 + 1] = f2y
+    M[S_W2 + 2] = _cross_m(r2x, r2y, f2x, f2y)
+    det = d_sub(d_mul(n1x, n2y), d_mul(n1y, n2x))
+    idet = d_recip(det, flag)
+    # rhs_k = -omega (n_k . perp(r_k)) = -omega (-n_x r_y + n_y r_x)
+    rhs1 = d_scale(d_sub(d_mul(n1y, r1x), d_mul(n1x, r1y)), -omega)
+    rhs2 = d_scale(d_sub(d_mul(n2y, r2x), d_mul(n2x, r2y)), -omega)
+    vx = d_mul(d_sub(d_mul(rhs1, n2y), d_mul(n1y, rhs2)), idet)
+    vy = d_mul(d_sub(d_mul(n1x, rhs2), d_mul(rhs1, n2x)), idet)
+    M[S_E] = vx
+    M[S_E + 1] = vy
+    # tangential velocities of the contact points, times the declared slide sign
+    v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega))),
+               d_mul(t1y, d_add(vy, d_scale(r1x, omega))))
+    v2 = d_add(d_mul(t2x, d_sub(vx, d_scale(r2y, omega))),
+               d_mul(t2y, d_add(vy, d_scale(r2x, omega))))
+    M[S_VT] = d_scale(v1, slide[0])
+    M[S_VT + 1] = d_scale(v2, slide[1])
+    return M
+
+
+def _gravity_c(M, ik, flag):
+    """c = G^T D G - 1 (must be < 0, MECHANICS 3)."""
+    it1 = M[S_IF]
+    it3 = d_scale(it1, ik)
+    return d_addc(d_add(d_mul(d_sq(M[S_G + 1]), it1), d_mul(d_sq(M[S_G + 2]), it3)), -1.0)
+
+
+def psi_W(M, cp, sp, ik, flag):
+    """Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m."""
+    it1 = M[S_IF]
+    it3 = d_scale(it1, ik)
+    ux = d_add(d_scale(M[S_W1], cp), d_scale(M[S_W2], sp))
+    uy = d_add(d_scale(M[S_W1 + 1], cp), d_scale(M[S_W2 + 1], sp))
+    um = d_add(d_scale(M[S_W1 + 2], cp), d_scale(M[S_W2 + 2], sp))
+    q = d_add(d_mul(d_add(d_sq(ux), d_sq(uy)), it1), d_mul(d_sq(um), it3))
+    b = d_add(d_mul(d_mul(uy, M[S_G + 1]), it1), d_mul(d_mul(um, M[S_G + 2]), it3))
+    cc = _gravity_c(M, ik, flag)
+    if not cc[0, 1] < 0.0:
+        flag[0] = 1
+    disc = d_sub(d_sq(b), d_mul(q, cc))
+    sv = d_div(d_scale(cc, -1.0), d_add(b, d_sqrt(disc, flag)), flag)
+    wx = d_mul(sv, ux)
+    wy = d_add(M[S_G + 1], d_mul(sv, uy))
+    wm = d_add(M[S_G + 2], d_mul(sv, um))
+    if flag[0] != 0 or not (um[0, 0] > 0.0 or um[0, 1] < 0.0):
+        return wx, wy, wm
+    # Conditioning: the limit surface is flat in the moment (tau3 << tau1), so W_m is nearly
+    # pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. Two rounds of
+    # the equivalent forms, each a valid enclosure of the same function, met (intersected).
+    kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik))
+    for _ in range(2):
+        f2 = np.zeros(1, dtype=np.int64)
+        ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0)
+        if wm[0, 0] > 0.0 or wm[0, 1] < 0.0:
+            r = d_mul(kf, d_sqrt(ratio, f2))
+            if f2[0] == 0:
+                wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0))
+        s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2)
+        if f2[0] != 0:
+            break
+        sv = d_meet(sv, s2)
+        wx = d_meet(wx, d_mul(sv, ux))
+        wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy)))
+        wm = d_meet(wm, d_add(M[S_G + 2], d_mul(sv, um)))
+    return wx, wy, wm
+
+
+def psi_point(M, cp, sp, omega, ik, flag):
+    """Arc point at fixed psi: d' = tau1 d (x, y) and the admissibility g = omega W_m
+    (MECHANICS 5). ``ik = 1 / kappa^2``."""
+    wx, wy, wm = psi_W(M, cp, sp, ik, flag)
+    k = d_scale(wm, omega * ik)
+    dx = d_sub(d_mul(k, M[S_E]), wx)
+    dy = d_sub(d_mul(k, M[S_E + 1]), wy)
+    return dx, dy, d_scale(wm, omega)
+
+
+def psi_vform(M, cp, sp, omega, ik, flag):
+    """The same direction as d' for admissible points, as v = e - kappa^2 omega W_xy / W_m: no
+    cancellation between the large rotation part and the slide part."""
+    wx, wy, wm = psi_W(M, cp, sp, ik, flag)
+    iw = d_scale(d_recip(wm, flag), omega / ik)
+    vx = d_sub(M[S_E], d_mul(wx, iw))
+    vy = d_sub(M[S_E + 1], d_mul(wy, iw))
+    return vx, vy, d_scale(wm, omega)
+
+
+def _root_line(M, flag):
+    """The line W_m = 0 of the load plane, in the xy plane: unit direction u (of
+    w2m f1 - w1m f2), signed distance delta = cross(u, P) of its points P from the origin, and
+    cross(f1, f2). Written without dividing by a moment (MECHANICS 5, edge kind b)."""
+    w1m = M[S_W1 + 2]
+    w2m = M[S_W2 + 2]
+    f1x = M[S_W1]
+    f1y = M[S_W1 + 1]
+    f2x = M[S_W2]
+    f2y = M[S_W2 + 1]
+    ux = d_sub(d_mul(w2m, f1x), d_mul(w1m, f2x))
+    uy = d_sub(d_mul(w2m, f1y), d_mul(w1m, f2y))
+    iu = d_recip(d_sqrt(d_add(d_sq(ux), d_sq(uy)), flag), flag)
+    ex = d_mul(ux, iu)
+    ey = d_mul(uy, iu)
+    c12 = d_sub(d_mul(f1x, f2y), d_mul(f1y, f2x))
+    # cross(u, G_xy) - G_m cross(f1, f2), G_x = 0
+    num = d_sub(d_mul(ux, M[S_G + 1]), d_mul(M[S_G + 2], c12))
+    delta = d_mul(num, iu)
+    return ex, ey, delta, c12
+
+
+def root_disc(M, ik, flag):
+    """F^2 - delta^2: positive iff the line W_m = 0 meets the limit surface (twice)."""
+    ex, ey, delta, c12 = _root_line(M, flag)
+    return d_sub(d_recip(M[S_IF], flag), d_sq(delta))
+
+
+def root_point(M, br, ik, flag):
+    """Intersection (branch br = +-1 along the line's direction) of the line W_m = 0 with the
+    limit surface, |W_xy| = F: W_xy = delta n + mu u, mu = br sqrt(F^2 - delta^2). Returns the
+    direction -W_xy and the t coordinates of the point (W_xy = G_xy + t1 f1 + t2 f2)."""
+    ex, ey, delta, c12 = _root_line(M, flag)
+    mu = d_scale(d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag), br)
+    # n = (-u_y, u_x): cross(u, n) = 1
+    wx = d_sub(d_mul(mu, ex), d_mul(delta, ey))
+    wy = d_add(d_mul(mu, ey), d_mul(delta, ex))
+    ic = d_recip(c12, flag)
+    px = wx
+    py = d_sub(wy, M[S_G + 1])
+    t1 = d_mul(d_sub(d_mul(px, M[S_W2 + 1]), d_mul(py, M[S_W2])), ic)
+    t2 = d_mul(d_sub(d_mul(M[S_W1], py), d_mul(M[S_W1 + 1], px)), ic)
+    return d_scale(wx, -1.0), d_scale(wy, -1.0), t1, t2
+
+
+def angle_dual(dx, dy, ux, uy, th_a, sign, flag):
+    """sign * (th_a + angle of (dx, dy) from the unit direction (ux, uy)); needs the direction
+    within 90 deg of (ux, uy) over the sub-box."""
+    cr = d_sub(d_scale(dy, ux), d_scale(dx, uy))
+    dt = d_add(d_scale(dx, ux), d_scale(dy, uy))
+    if not dt[0, 0] > 0.0:
+        flag[0] = 1
+        return d_const(0.0, dx.shape[0])
+    a = d_addc(d_atan(d_div(cr, dt, flag)), th_a)
+    return d_scale(a, sign)
+
+
+# ------------------------------------------------------------------------------------------
+# exact cone at one point, with the kind and arc position of each edge
+# ------------------------------------------------------------------------------------------
+
+def _seg_range_arg(dell, a, b, res):
+    """As _kernel._seg_range, and res[2], res[3] = th of the min and max."""
+    dcx, dcy, ux, uy, vx, vy = dell[0], dell[1], dell[2], dell[3], dell[4], dell[5]
+    cA = dcx * vy - dcy * vx
+    cB = -(dcx * uy - dcy * ux)
+    cC = ux * vy - uy * vx
+    nr, r1, r2 = K._trig_roots(cC, cA, cB)
+    pts = np.empty(4)
+    pts[0] = a
+    pts[1] = b
+    pts[2] = b
+    pts[3] = b
+    if nr == 2:
+        for idx in range(2):
+            r = r1 if idx == 0 else r2
+            x = a + K._mod2pi(r - a)
+            if x < b:
+                pts[2 + idx] = x
+    pts.sort()
+    ca = math.cos(pts[0])
+    sa = math.sin(pts[0])
+    px = dcx + ux * ca + vx * sa
+    py = dcy + uy * ca + vy * sa
+    a0 = math.atan2(py, px)
+    cum = 0.0
+    lo = 0.0
+    hi = 0.0
+    tlo = pts[0]
+    thi = pts[0]
+    for i in range(1, 4):
+        if pts[i] <= pts[i - 1]:
+            continue
+        ci = math.cos(pts[i])
+        si = math.sin(pts[i])
+        qx = dcx + ux * ci + vx * si
+        qy = dcy + uy * ci + vy * si
+        dl = math.atan2(px * qy - py * qx, px * qx + py * qy)
+        m = 0.5 * (pts[i] + pts[i - 1])
+        cm = math.cos(m)
+        sm = math.sin(m)
+        mx = dcx + ux * cm + vx * sm
+        my = dcy + uy * cm + vy * sm
+        tx = -ux * sm + vx * cm
+        ty = -uy * sm + vy * cm
+        sg = mx * ty - my * tx
+        if sg > 0.0 and dl < 0.0:
+            dl += K.TWO_PI
+        elif sg < 0.0 and dl > 0.0:
+            dl -= K.TWO_PI
+        cum += dl
+        if cum < lo:
+            lo = cum
+            tlo = pts[i]
+        if cum > hi:
+            hi = cum
+            thi = pts[i]
+        px = qx
+        py = qy
+    res[0] = a0 + lo
+    res[1] = a0 + hi
+    res[2] = tlo
+    res[3] = thi
+
+
+def point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+               kappa, base0, bdim, bhw, nv, ns, nc, out):
+    """Exact cone at box point z. out (8,) = lo, hi (unwrapped raw), kind_lo, psi_lo, kind_hi,
+    psi_hi, status, unused. Two-piece cones report status SPLIT (not certifiable here)."""
+    nb = base0.shape[0]
+    p = np.empty(nb)
+    for k in range(nb):
+        p[k] = base0[k] + (bhw[k] * z[bdim[k]] if bdim[k] >= 0 else 0.0)
+    com = np.array([p[2], p[3]])
+    verts = np.empty((nv, 2))
+    for k in range(nv):
+        verts[k, 0] = p[7 + 2 * k]
+        verts[k, 1] = p[8 + 2 * k]
+    smu = np.zeros(max(ns, 1))
+    for k in range(ns):
+        smu[k] = p[7 + 2 * nv + k]
+    cmu = np.zeros(max(nc, 1))
+    for k in range(nc):
+        cmu[k] = p[7 + 2 * nv + ns + k]
+    f = fingers * p[5] * p[6]
+    tau = np.array([f * f, f * f, (kappa * f) ** 2])
+    px = gx + p[0]
+    py = gy + p[1]
+    L = np.empty((4, 3))
+    st = K.loads(phi, px, py, omega, kind, ctype, cidx, eidx, along, slide, snormal, com, p[4],
+                 verts, smu, cmu, L)
+    out[6] = st
+    if st != K.OK:
+        return
+    res = np.empty(4)
+    if kind == K.KIND_SLIDE1:
+        _, _, nx, ny, _ = K.contact_geometry(0, phi, px, py, ctype, cidx, eidx, along, snormal,
+                                             verts, smu, cmu)
+        st = K.cone_slide1(L, tau, ny, -nx, slide[0], res)
+        out[6] = st
+        if st != K.OK:
+            return
+        a2 = math.atan2(slide[0] * -nx, slide[0] * ny)
+        d_is_lo = abs(K._wrap(res[0] - a2)) > 1e-12
+        out[0] = res[0]
+        out[1] = res[1]
+        out[2] = C_END0 if d_is_lo else C_SLIDE
+        out[4] = C_SLIDE if d_is_lo else C_END0
+        out[3] = 0.0
+        out[5] = 0.0
+        return
+    work = np.empty(22)
+    arc = work[0:10]
+    dell = work[10:22]
+    st = K.arc_setup(L[0], L[1], L[2], tau, arc)
+    out[6] = st
+    if st != K.OK:
+        return
+    K.direction_ellipse(L[0], L[1], L[2], L[3], tau, arc, dell)
+    pieces = np.empty((2, 2))
+    npc = K.admissible_pieces(arc, dell, pieces)
+    if npc == 0:
+        out[6] = K.EMPTY
+        return
+    if npc == 2:
+        out[6] = K.SPLIT
+        return
+    _seg_range_arg(dell, pieces[0, 0], pieces[0, 1], res)
+    out[0] = res[0]
+    out[1] = res[1]
+    th0 = arc[6]
+    th1 = arc[6] + arc[7]
+    a = pieces[0, 0]
+    b = pieces[0, 1]
+    for side in range(2):
+        th = res[2 + side]
+        if abs(th - th0) < 1e-14 and abs(a - th0) < 1e-14:
+            kd = C_END0
+            ps = 0.0
+        elif abs(th - th1) < 1e-12 and abs(b - th1) < 1e-12:
+            kd = C_END1
+            ps = 0.5 * math.pi
+        elif abs(th - a) < 1e-14 or abs(th - b) < 1e-14:
+            kd = C_ROOT
+            ps = 0.0
+        else:
+            kd = C_TAN
+            t1 = arc[0] + arc[2] * math.cos(th) + arc[3] * math.sin(th)
+            t2 = arc[1] + arc[4] * math.cos(th) + arc[5] * math.sin(th)
+            ps = math.atan2(t2, t1)
+        out[2 + 2 * side] = kd
+        out[3 + 2 * side] = ps
+
+
+# ------------------------------------------------------------------------------------------
+# branch and bound per edge
+# ------------------------------------------------------------------------------------------
+
+def _cand_dir(M, kd, ps, kw, br, omega, ik, flag):
+    """Direction (d_x, d_y) duals of candidate kind kd; admissibility not checked here."""
+    if kd == C_ROOT:
+        dx, dy, _, _ = root_point(M, br, ik, flag)
+        return dx, dy
+    if kd == C_SLIDE:
+        return M[S_T], M[S_T + 1]
+    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
+    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
+    dx, dy, _ = psi_point(M, cp, sp, omega, ik, flag)
+    return dx, dy
+
+
+def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag):
+    """sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
+    centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
+    valid, and only over the part of the sub-box where the arc point is admissible (it straddles
+    W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint)."""
+    n = M.shape[1]
+    if kd == C_ROOT or kd == C_SLIDE:
+        dx, dy = _cand_dir(M, kd, ps, kw, br, omega, ik, flag)
+        if flag[0] != 0:
+            return d_const(0.0, n), 0, -1
+        f1 = np.zeros(1, dtype=np.int64)
+        A = _angle_at(dx, dy, e_a, sign, f1)
+        if f1[0] == 0:
+            return A, 0, -1
+        return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
+    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
+    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
+    wx, wy, wm = psi_W(M, cp, sp, ik, flag)
+    if flag[0] != 0:
+        return d_const(0.0, n), 0, -1
+    k = d_scale(wm, omega * ik)
+    if not k[0, 1] > 0.0:
+        return d_const(-1e300, n), 2, -1
+    if not k[0, 0] > 0.0:
+        # Straddles the admissibility switch W_m = 0: bound only the admissible part, k >= 0.
+        # For fixed e and W the direction of k e - W turns monotonically with k (a point moving
+        # on a line), so its extremes over k in [0, k_hi] are at the two ends.
+        hint = 0
+        best = -1.0
+        for i in range(1, n - 1):
+            w = max(abs(k[i, 0]), abs(k[i, 1]))
+            if w > best:
+                best = w
+                hint = i - 1
+        ka = d_const(0.0, n)
+        kb = d_const(k[0, 1], n)
+        # anchor: the centre's W direction (k = 0 end)
+        ax = -wx[n - 1, 0]
+        ay = -wy[n - 1, 0]
+        nrm = math.hypot(ax, ay)
+        if not nrm > 0.0:
+            flag[0] = 1
+            return d_const(0.0, n), 0, hint
+        ax /= nrm
+        ay /= nrm
+        th_a = e_a + K._wrap(math.atan2(ay, ax) - e_a)
+        A = _angle_any(d_sub(d_mul(ka, M[S_E]), wx), d_sub(d_mul(ka, M[S_E + 1]), wy), ax, ay,
+                       th_a, e_a, sign, flag)
+        B = _angle_any(d_sub(d_mul(kb, M[S_E]), wx), d_sub(d_mul(kb, M[S_E + 1]), wy), ax, ay,
+                       th_a, e_a, sign, flag)
+        A[0, 0] = min(A[0, 0], B[0, 0])
+        A[0, 1] = max(A[0, 1], B[0, 1])
+        return A, 1, hint
+    dx = d_sub(d_mul(k, M[S_E]), wx)
+    dy = d_sub(d_mul(k, M[S_E + 1]), wy)
+    ax = dx[n - 1, 0]
+    ay = dy[n - 1, 0]
+    nrm = math.hypot(ax, ay)
+    if not nrm > 0.0:
+        flag[0] = 1
+        return d_const(0.0, n), 0, -1
+    ax /= nrm
+    ay /= nrm
+    th_a = e_a + K._wrap(math.atan2(ay, ax) - e_a)
+    f1 = np.zeros(1, dtype=np.int64)
+    A = angle_dual(dx, dy, ax, ay, th_a, sign, f1)
+    # the same direction without cancellation: v = e - kappa^2 omega W_xy / W_m
+    f2 = np.zeros(1, dtype=np.int64)
+    iw = d_scale(d_recip(wm, f2), omega / ik)
+    vx = d_sub(M[S_E], d_mul(wx, iw))
+    vy = d_sub(M[S_E + 1], d_mul(wy, iw))
+    B = angle_dual(vx, vy, ax, ay, th_a, sign, f2)
+    if f1[0] != 0 and f2[0] != 0:
+        return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
+    if f1[0] != 0:
+        return B, 0, -1
+    if f2[0] != 0:
+        return A, 0, -1
+    return d_meet(A, B), 0, -1
+
+
+def _angle_rect(dx, dy, e_a, sign, flag):
+    """Value-only enclosure of sign * angle of (dx, dy): the corners of the rectangle of the two
+    enclosures (the extremes of a convex set's angles are at its corners), unwrapped at the
+    centre direction on the branch of e_a. Fails if the rectangle reaches the origin."""
+    n = dx.shape[0]
+    x0 = dx[0, 0]
+    x1 = dx[0, 1]
+    y0 = dy[0, 0]
+    y1 = dy[0, 1]
+    out = d_const(0.0, n)
+    if x0 <= 0.0 <= x1 and y0 <= 0.0 <= y1:
+        flag[0] = 1
+        return out
+    a = math.atan2(dy[n - 1, 0], dx[n - 1, 0])
+    th_a = e_a + K._wrap(a - e_a)
+    lo = 1e300
+    hi = -1e300
+    for i in range(4):
+        cx = x0 if i % 2 == 0 else x1
+        cy = y0 if i < 2 else y1
+        t = th_a + K._wrap(math.atan2(cy, cx) - a)
+        lo = min(lo, t)
+        hi = max(hi, t)
+    if sign > 0.0:
+        out[0, 0] = lo
+        out[0, 1] = hi
+    else:
+        out[0, 0] = -hi
+        out[0, 1] = -lo
+    return out
+
+
+def _angle_any(dx, dy, ax, ay, th_a, e_a, sign, flag):
+    """angle_dual, or the corner (value-only) enclosure when the direction leaves 90 deg."""
+    f1 = np.zeros(1, dtype=np.int64)
+    A = angle_dual(dx, dy, ax, ay, th_a, sign, f1)
+    if f1[0] == 0:
+        return A
+    return _angle_rect(dx, dy, e_a, sign, flag)
+
+
+def _angle_at(dx, dy, e_a, sign, flag):
+    """sign * angle of (dx, dy), anchored at its centre direction on the branch of e_a."""
+    n = dx.shape[0]
+    ax = dx[n - 1, 0]
+    ay = dy[n - 1, 0]
+    nrm = math.hypot(ax, ay)
+    if not nrm > 0.0:
+        flag[0] = 1
+        return d_const(0.0, n)
+    ax /= nrm
+    ay /= nrm
+    th_a = e_a + K._wrap(math.atan2(ay, ax) - e_a)
+    return angle_dual(dx, dy, ax, ay, th_a, sign, flag)
+
+
+def _topology(M, kind, omega, ik, kw, flag):
+    """Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5)
+    and return (ok, g0_pos, g1_pos, g0_neg, g1_neg, br): end admissibility signs certified, and
+    the branch of the W_m = 0 line that can meet the arc (0: none can)."""
+    cc = _gravity_c(M, ik, flag)
+    if not cc[0, 1] < 0.0 or flag[0] != 0:
+        return False, False, False, False, False, 0
+    if kind == K.KIND_SLIDE1:
+        dx, dy, g = psi_point(M, 1.0, 0.0, omega, ik, flag)
+        cr = d_sub(d_mul(dx, M[S_T + 1]), d_mul(dy, M[S_T]))
+        ok = flag[0] == 0 and g[0, 0] > 0.0 and (cr[0, 0] > 0.0 or cr[0, 1] < 0.0)
+        return ok, True, False, False, False, 0
+    if not (M[S_VT][0, 0] > 0.0 and M[S_VT + 1][0, 0] > 0.0):
+        return False, False, False, False, False, 0
+    _, _, g0 = psi_point(M, 1.0, 0.0, omega, ik, flag)
+    _, _, g1 = psi_point(M, 0.0, 1.0, omega, ik, flag)
+    if flag[0] != 0:
+        return False, False, False, False, False, 0
+    g0p = g0[0, 0] > 0.0
+    g1p = g1[0, 0] > 0.0
+    g0n = g0[0, 1] < 0.0
+    g1n = g1[0, 1] < 0.0
+    if not (g0p or g1p):
+        return False, g0p, g1p, g0n, g1n, 0
+    # at most one crossing of W_m = 0 on the arc: one branch of the line never meets t >= 0
+    disc = root_disc(M, ik, flag)
+    if flag[0] != 0:
+        return False, g0p, g1p, g0n, g1n, 0
+    if disc[0, 1] < 0.0:
+        return True, g0p, g1p, g0n, g1n, 0  # the line misses the limit surface
+    if not disc[0, 0] > 0.0:
+        return False, g0p, g1p, g0n, g1n, 0
+    off = np.zeros(2, dtype=np.bool_)
+    for ib in range(2):
+        br = 1.0 if ib == 0 else -1.0
+        _, _, t1, t2 = root_point(M, br, ik, flag)
+        off[ib] = t1[0, 1] < 0.0 or t2[0, 1] < 0.0
+    if flag[0] != 0:
+        return False, g0p, g1p, g0n, g1n, 0
+    if off[0] and off[1]:
+        return True, g0p, g1p, g0n, g1n, 0
+    if off[0]:
+        return True, g0p, g1p, g0n, g1n, -1
+    if off[1]:
+        return True, g0p, g1p, g0n, g1n, 1
+    return False, g0p, g1p, g0n, g1n, 0
+
+
+def line_search(side, ref, L, fv, nsamp, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
+                slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim):
+    """A better lower bound of max f: sample the box edges through the three worst vertices
+    (the failures of the vertex rule are interior extremes along one parameter, MECHANICS 7).
+    Only improves pruning; soundness does not depend on it."""
+    sign = 1.0 if side == 0 else -1.0
+    order = np.argsort(-fv)
+    pc = np.empty(8)
+    z = np.empty(ndim)
+    for r in range(min(3, fv.shape[0])):
+        iv = order[r]
+        for j in range(ndim):
+            for k in range(ndim):
+                z[k] = 1.0 if (iv >> (ndim - 1 - k)) & 1 else -1.0
+            for m in range(1, nsamp):
+                z[j] = -1.0 + 2.0 * m / nsamp
+                point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                           snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+                if pc[6] == K.OK:
+                    lu = ref + K._wrap(pc[0] - ref)
+                    e = lu if side == 0 else lu + (pc[1] - pc[0])
+                    if sign * e > L:
+                        L = sign * e
+    return L
+
+
+def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
+               slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim, fv, stats):
+    """Certified upper bound of f = lo (side 0) or -hi (side 1) over the box, unwrapped near ref.
+
+    Returns (result code, bound). stats (4,) int: boxes, interval evaluations, pruned, budget hit.
+    """
+    n = ndim + 2
+    ik = 1.0 / (kappa * kappa)
+    sign = 1.0 if side == 0 else -1.0
+    blo = np.empty((budget + 2, ndim))
+    bhi = np.empty((budget + 2, ndim))
+    top = 0
+    for i in range(ndim):
+        blo[0, i] = -1.0
+        bhi[0, i] = 1.0
+    top = 1
+    L = L0
+    U = -1e300
+    pc = np.empty(8)
+    flag = np.zeros(1, dtype=np.int64)
+    boxes = 0
+    zc = np.empty(ndim)
+    zf = np.empty(ndim)
+    gmax = np.empty(ndim)
+    while top > 0:
+        top -= 1
+        zlo = blo[top].copy()
+        zhi = bhi[top].copy()
+        boxes += 1
+        if boxes > budget:
+            stats[0] += boxes
+            stats[3] += 1
+            return R_UNCERTIFIED, 0.0
+        for i in range(ndim):
+            zc[i] = 0.5 * (zlo[i] + zhi[i])
+        point_cone(zc, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                   fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+        ok_split = True
+        if pc[6] == K.SPLIT:
+            stats[0] += boxes
+            return R_UNCERTIFIED, pc[6]
+        if pc[6] != K.OK:
+            stats[0] += boxes
+            return R_EMPTY, pc[6]
+        split_dim = -1
+        ub = 1e300
+        if ok_split:
+            lo_u = ref + K._wrap(pc[0] - ref)
+            hi_u = lo_u + (pc[1] - pc[0])
+            e_a = lo_u if side == 0 else hi_u
+            fa = sign * e_a
+            if fa > L:
+                L = fa
+            kd = int(pc[2 + 2 * side])
+            ps = pc[3 + 2 * side]
+            flag[0] = 0
+            M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                      fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
+            stats[1] += 1
+            # the ray whose moment reaches the W_m = 0 line (the larger at the centre)
+            w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
+            w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
+            kw = 1 if abs(w1m) >= abs(w2m) else 2
+            topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag)
+            if topo_ok and flag[0] == 0:
+                # candidate set J covering every point of the sub-box
+                nj = 0
+                jk = np.empty(2, dtype=np.int64)
+                jp = np.empty(2)
+                good = True
+                if kind == K.KIND_SLIDE1:
+                    jk[0] = kd
+                    jp[0] = 0.0
+                    nj = 1
+                elif kd == C_END0 or kd == C_END1:
+                    gp = g0p if kd == C_END0 else g1p
+                    go = g1p if kd == C_END0 else g0p
+                    jk[0] = kd
+                    jp[0] = ps
+                    nj = 1
+                    if not gp:
+                        if go and br != 0:
+                            jk[1] = C_ROOT
+                            jp[1] = 0.0
+                            nj = 2
+                        else:
+                            good = False
+                elif kd == C_ROOT:
+                    if br == 0:
+                        good = False
+                    else:
+                        jk[0] = C_ROOT
+                        jp[0] = 0.0
+                        nj = 1
+                        if not ((g0p and g1n) or (g0n and g1p)):
+                            # one end uncertain: where it is admissible it is a candidate
+                            if g1p:
+                                jk[1] = C_END0
+                            else:
+                                jk[1] = C_END1
+                            jp[1] = 0.0 if g1p else 0.5 * math.pi
+                            nj = 2
+                else:  # tangent
+                    _, _, gt = psi_point(M, math.cos(ps), math.sin(ps), omega, ik, flag)
+                    if flag[0] != 0 or not gt[0, 0] > 0.0:
+                        good = False
+                    jk[0] = C_TAN
+                    jp[0] = ps
+                    nj = 1
+                if good:
+                    # an interval-certified bound per candidate (mean value form on the face
+                    # selected by the certified derivative signs)
+                    ub = -1e300
+                    best_w = -1.0
+                    for q in range(nj):
+                        kq = jk[q]
+                        A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
+                                                     flag)
+                        if flag[0] != 0:
+                            good = False
+                            break
+                        stats[1] += 1
+                        if amode == 2:
+                            continue  # inadmissible on the whole sub-box: not needed
+                        if amode == 1:
+                            ub = max(ub, A[0, 1])  # value enclosure over the admissible part
+                            if hint >= 0 and zhi[hint] - zlo[hint] > 1e-6 and best_w < 1e6:
+                                best_w = 1e6
+                                split_dim = hint  # shrink the range of W_m first
+                            continue
+                        th_c = sign * A[n - 1, 0]  # the candidate's angle at the centre
+                        # face point: certified monotone dims at their worst face
+                        slack = 0.0
+                        for i in range(ndim):
+                            glo = A[i + 1, 0]
+                            ghi = A[i + 1, 1]
+                            if glo > 0.0:
+                                zf[i] = zhi[i]
+                                gmax[i] = 0.0
+                            elif ghi < 0.0:
+                                zf[i] = zlo[i]
+                                gmax[i] = 0.0
+                            else:
+                                # anchor this dimension where its mean value slack is least:
+                                # centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi
+                                s_c = max(-glo, ghi)
+                                s_h = -2.0 * glo
+                                s_l = 2.0 * ghi
+                                if s_c <= s_h and s_c <= s_l:
+                                    zf[i] = zc[i]
+                                    gmax[i] = s_c
+                                elif s_h <= s_l:
+                                    zf[i] = zhi[i]
+                                    gmax[i] = s_h
+                                else:
+                                    zf[i] = zlo[i]
+                                    gmax[i] = s_l
+                                slack += gmax[i]
+                        for i in range(ndim):
+                            w = max(abs(A[i + 1, 0]), abs(A[i + 1, 1]))
+                            if gmax[i] > 0.0:
+                                w += 1e3  # prefer non-monotone dimensions
+                            if w > best_w and zhi[i] > zlo[i]:
+                                best_w = w
+                                split_dim = i
+                        fz = np.zeros(1, dtype=np.int64)
+                        Mf = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                                   snormal, fingers, base0, bdim, bhw, nv, ns, zf, zf, fz)
+                        Af, fmode, _ = cand_angle(Mf, kq, jp[q], kw, br, omega, ik, sign * th_c,
+                                               sign, fz)
+                        if fz[0] != 0 or fmode != 0:
+                            good = False
+                            break
+                        ubq = min(A[0, 1], Af[0, 1] + slack)
+                        if ubq > ub:
+                            ub = ubq
+                        # the exact edge at the face point improves the lower bound
+                        point_cone(zf, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
+                                   slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
+                                   pc)
+                        if pc[6] == K.SPLIT:
+                            stats[0] += boxes
+                            return R_UNCERTIFIED, pc[6]
+                        if pc[6] != K.OK:
+                            stats[0] += boxes
+                            return R_EMPTY, pc[6]
+                        lf = ref + K._wrap(pc[0] - ref)
+                        ef = lf if side == 0 else lf + (pc[1] - pc[0])
+                        if sign * ef > L:
+                            L = sign * ef
+                    if not good or ub < -1e299:
+                        ub = 1e300
+        if boxes == 1 and ub > L + tol and fv.shape[0] > 0:
+            L = line_search(side, ref, L, fv, 8, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                            along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
+                            ndim)
+        if ub <= L + tol:
+            if ub > U:
+                U = ub
+            stats[2] += 1
+            continue
+        # subdivide
+        if split_dim >= 0 and zhi[split_dim] - zlo[split_dim] < 1e-6:
+            split_dim = -1
+        if split_dim < 0:
+            w = -1.0
+            for i in range(ndim):
+                if zhi[i] - zlo[i] > w:
+                    w = zhi[i] - zlo[i]
+                    split_dim = i
+        if zhi[split_dim] - zlo[split_dim] < 1e-9 or top + 2 > budget:
+            stats[0] += boxes
+            stats[3] += 1
+            return R_UNCERTIFIED, 0.0
+        mid = 0.5 * (zlo[split_dim] + zhi[split_dim])
+        blo[top] = zlo
+        bhi[top] = zhi
+        bhi[top, split_dim] = mid
+        blo[top + 1] = zlo
+        bhi[top + 1] = zhi
+        blo[top + 1, split_dim] = mid
+        top += 2
+    stats[0] += boxes
+    return R_OK, U
+
+
+def sound_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                grasp_off, com, mass, verts, surf_mu, corner_mu, tau, lo, hi, status,
+                fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim, tol, budget, stats):
+    """Vertex cones (paper eq. 13) and then each edge's certified worst case over the box.
+
+    Returns (lo, hi, status, code): status a kernel code (OK, or why a vertex cone is empty),
+    code one of R_OK, R_EMPTY (an interior point has an empty cone; status says why),
+    R_UNCERTIFIED (out of budget or a two-piece cone in the box; returned as empty)."""
+    vlo, vhi, st, split = K.robust_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
+                                         slide, snormal, grasp_off, com, mass, verts, surf_mu,
+                                         corner_mu, tau, lo, hi, status)
+    if st != K.OK:
+        return math.nan, math.nan, st, R_OK
+    if split:
+        return math.nan, math.nan, K.SPLIT, R_UNCERTIFIED
+    if ndim == 0:
+        return vlo, vhi, K.OK, R_OK
+    ref = 0.5 * (vlo + vhi)
+    L0 = -1e300
+    L1 = -1e300
+    n = lo.shape[0]
+    fv0 = np.empty(n)
+    fv1 = np.empty(n)
+    for i in range(n):
+        lu = ref + K._wrap(lo[i] - ref)
+        hu = lu + (hi[i] - lo[i])
+        fv0[i] = lu
+        fv1[i] = -hu
+        L0 = max(L0, lu)
+        L1 = max(L1, -hu)
+    code, u0 = edge_bound(0, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                          along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
+                          ndim, fv0, stats)
+    if code != R_OK:
+        return math.nan, math.nan, int(u0) if code == R_EMPTY else K.OK, code
+    code, u1 = edge_bound(1, ref, L1, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                          along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
+                          ndim, fv1, stats)
+    if code != R_OK:
+        return math.nan, math.nan, int(u1) if code == R_EMPTY else K.OK, code
+    # never wider than the vertex intersection (which the bounds already imply, up to rounding)
+    a = max(u0, ref + K._wrap(vlo - ref))
+    b = min(-u1, ref + K._wrap(vlo - ref) + (vhi - vlo))
+    return a, b, K.OK, R_OK
+
+
+def _maybe_jit():
+    try:
+        import numba
+    except ImportError:  # pure-Python fallback: same results, slower
+        return
+    g = globals()
+    jit = numba.njit(cache=True, fastmath=False)
+    for name in ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc", "d_mul", "_isq",
+                 "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar", "_contact", "_cross_m",
+                 "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "angle_dual",
+                 "_seg_range_arg", "point_cone", "_cand_dir", "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology", "line_search", "edge_bound",
+                 "sound_batch"):
+        g[name] = jit(g[name])
+
+
+_maybe_jit()
