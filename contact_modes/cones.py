@@ -326,7 +326,7 @@ def vertex_oracle(scn: Scenario, mode: ContactMode | None = None) -> ConeOracle:
 # ------------------------------------------------------------------------------------------
 
 SOUND_TOL = math.radians(0.03)  # certified gap per edge: at most this much narrower than the truth
-SOUND_BUDGET = 600              # sub-boxes per edge before giving up (then: empty, "not certified")
+SOUND_BUDGET = 6000             # sub-boxes per edge before giving up (then: empty, "not certified")
 SOUND_SAFETY = 1e-9             # rad, covers floating-point rounding of the bounds (not rigorous)
 
 
@@ -400,6 +400,8 @@ class SoundOracle:
 
     def intersection(self, angle: float, grasp: Vec2) -> ConeResult:
         """The sound robust cone with the reason when it is empty."""
+        if self._extra[8] == 0:  # no uncertainty: the nominal cone
+            return self.vertices.intersection(angle, grasp)
         lo, hi, st, code = self._run(angle, grasp)
         if code == SB.R_UNCERTIFIED:
             return ConeResult(None, "robust cone not certified (a two-piece cone or the "
@@ -414,6 +416,9 @@ class SoundOracle:
         return ConeResult(Cone(lo0, lo0 + (hi - lo)), STATUS_TEXT[K.OK])
 
     def cone(self, angle: float, grasp: Vec2) -> Cone | None:
+        """The sound robust cone only (``None`` when empty): the planners' hot path."""
+        if self._extra[8] == 0:
+            return self.vertices.cone(angle, grasp)
         lo, hi, st, code = self._run(angle, grasp)
         if code != SB.R_OK or st != K.OK:
             return None

@@ -487,6 +487,10 @@ def root_point(M, br, ik, flag):
     limit surface, |W_xy| = F: W_xy = delta n + mu u, mu = br sqrt(F^2 - delta^2). Returns the
     direction -W_xy and the t coordinates of the point (W_xy = G_xy + t1 f1 + t2 f2)."""
     ex, ey, delta, c12 = _root_line(M, flag)
+    return root_from_line(M, ex, ey, delta, c12, br, flag)
+
+
+def root_from_line(M, ex, ey, delta, c12, br, flag):
     mu = d_scale(d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag), br)
     # n = (-u_y, u_x): cross(u, n) = 1
     wx = d_sub(d_mul(mu, ex), d_mul(delta, ey))
@@ -685,14 +689,19 @@ def _cand_dir(M, kd, ps, kw, br, omega, ik, flag):
     return dx, dy
 
 
-def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag):
+def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, cached):
     """sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
     centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
     valid, and only over the part of the sub-box where the arc point is admissible (it straddles
     W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint)."""
     n = M.shape[1]
     if kd == C_ROOT or kd == C_SLIDE:
-        dx, dy = _cand_dir(M, kd, ps, kw, br, omega, ik, flag)
+        if cached and kd == C_ROOT:
+            ib = 0 if br > 0 else 1
+            dx = RC[2 * ib]
+            dy = RC[2 * ib + 1]
+        else:
+            dx, dy = _cand_dir(M, kd, ps, kw, br, omega, ik, flag)
         if flag[0] != 0:
             return d_const(0.0, n), 0, -1
         f1 = np.zeros(1, dtype=np.int64)
@@ -702,7 +711,16 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag):
         return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
     cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
     sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
-    wx, wy, wm = psi_W(M, cp, sp, ik, flag)
+    if cached and kd == C_END0:
+        wx = WC[0]
+        wy = WC[1]
+        wm = WC[2]
+    elif cached and kd == C_END1:
+        wx = WC[3]
+        wy = WC[4]
+        wm = WC[5]
+    else:
+        wx, wy, wm = psi_W(M, cp, sp, ik, flag)
     if flag[0] != 0:
         return d_const(0.0, n), 0, -1
     k = d_scale(wm, omega * ik)
@@ -822,10 +840,11 @@ def _angle_at(dx, dy, e_a, sign, flag):
     return angle_dual(dx, dy, ax, ay, th_a, sign, flag)
 
 
-def _topology(M, kind, omega, ik, kw, flag):
+def _topology(M, kind, omega, ik, kw, flag, WC, RC):
     """Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5)
     and return (ok, g0_pos, g1_pos, g0_neg, g1_neg, br): end admissibility signs certified, and
-    the branch of the W_m = 0 line that can meet the arc (0: none can)."""
+    the branch of the W_m = 0 line that can meet the arc (0: none can). Fills the caches WC
+    (W_x, W_y, W_m at psi = 0 and pi/2) and RC (-W_xy at the two root branches)."""
     cc = _gravity_c(M, ik, flag)
     if not cc[0, 1] < 0.0 or flag[0] != 0:
         return False, False, False, False, False, 0
@@ -836,10 +855,18 @@ def _topology(M, kind, omega, ik, kw, flag):
         return ok, True, False, False, False, 0
     if not (M[S_VT][0, 0] > 0.0 and M[S_VT + 1][0, 0] > 0.0):
         return False, False, False, False, False, 0
-    _, _, g0 = psi_point(M, 1.0, 0.0, omega, ik, flag)
-    _, _, g1 = psi_point(M, 0.0, 1.0, omega, ik, flag)
+    wx, wy, wm = psi_W(M, 1.0, 0.0, ik, flag)
+    WC[0] = wx
+    WC[1] = wy
+    WC[2] = wm
+    wx, wy, wm = psi_W(M, 0.0, 1.0, ik, flag)
+    WC[3] = wx
+    WC[4] = wy
+    WC[5] = wm
     if flag[0] != 0:
         return False, False, False, False, False, 0
+    g0 = d_scale(WC[2], omega)
+    g1 = d_scale(WC[5], omega)
     g0p = g0[0, 0] > 0.0
     g1p = g1[0, 0] > 0.0
     g0n = g0[0, 1] < 0.0
@@ -847,9 +874,10 @@ def _topology(M, kind, omega, ik, kw, flag):
     if not (g0p or g1p):
         return False, g0p, g1p, g0n, g1n, 0
     # at most one crossing of W_m = 0 on the arc: one branch of the line never meets t >= 0
-    disc = root_disc(M, ik, flag)
+    ex, ey, delta, c12 = _root_line(M, flag)
     if flag[0] != 0:
         return False, g0p, g1p, g0n, g1n, 0
+    disc = d_sub(d_recip(M[S_IF], flag), d_sq(delta))
     if disc[0, 1] < 0.0:
         return True, g0p, g1p, g0n, g1n, 0  # the line misses the limit surface
     if not disc[0, 0] > 0.0:
@@ -857,7 +885,9 @@ def _topology(M, kind, omega, ik, kw, flag):
     off = np.zeros(2, dtype=np.bool_)
     for ib in range(2):
         br = 1.0 if ib == 0 else -1.0
-        _, _, t1, t2 = root_point(M, br, ik, flag)
+        dx, dy, t1, t2 = root_from_line(M, ex, ey, delta, c12, br, flag)
+        RC[2 * ib] = dx
+        RC[2 * ib + 1] = dy
         off[ib] = t1[0, 1] < 0.0 or t2[0, 1] < 0.0
     if flag[0] != 0:
         return False, g0p, g1p, g0n, g1n, 0
@@ -920,6 +950,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     zc = np.empty(ndim)
     zf = np.empty(ndim)
     gmax = np.empty(ndim)
+    WC = np.zeros((6, n, 2))
+    RC = np.zeros((4, n, 2))
     while top > 0:
         top -= 1
         zlo = blo[top].copy()
@@ -959,7 +991,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
             w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
             kw = 1 if abs(w1m) >= abs(w2m) else 2
-            topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag)
+            topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC)
             if topo_ok and flag[0] == 0:
                 # candidate set J covering every point of the sub-box
                 nj = 0
@@ -1013,7 +1045,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     for q in range(nj):
                         kq = jk[q]
                         A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
-                                                     flag)
+                                                     flag, WC, RC, kind != K.KIND_SLIDE1)
                         if flag[0] != 0:
                             good = False
                             break
@@ -1065,7 +1097,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         Mf = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
                                    snormal, fingers, base0, bdim, bhw, nv, ns, zf, zf, fz)
                         Af, fmode, _ = cand_angle(Mf, kq, jp[q], kw, br, omega, ik, sign * th_c,
-                                               sign, fz)
+                                                  sign, fz, WC, RC, False)
                         if fz[0] != 0 or fmode != 0:
                             good = False
                             break
@@ -1177,7 +1209,7 @@ def _maybe_jit():
     jit = numba.njit(cache=True, fastmath=False)
     for name in ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc", "d_mul", "_isq",
                  "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar", "_contact", "_cross_m",
-                 "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "angle_dual",
+                 "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "root_from_line", "angle_dual",
                  "_seg_range_arg", "point_cone", "_cand_dir", "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology", "line_search", "edge_bound",
                  "sound_batch"):
         g[name] = jit(g[name])

@@ -195,7 +195,8 @@ def test_empty_cone_rejects_every_direction():
         assert decompose_bruteforce(d, phi, float(theta)) is None
 
 
-# -- (c) robust cone inside every vertex cone (paper eq. 13, MECHANICS 7) ----------------------
+# -- (c) vertex-rule cone inside every vertex cone (paper eq. 13, MECHANICS 7); the sound default
+#        is checked in test_sound_cones.py ------------------------------------------------------
 
 def _vertex_dicts(d: dict, Z: np.ndarray, grasp) -> list[tuple[dict, tuple[float, float]]]:
     """The scenario at the box vertices Z, perturbed by hand from the [uncertainty] table."""
@@ -239,7 +240,7 @@ def test_robust_cone_inside_every_vertex_cone(key, a, off):
     grasp = (scn.grasp.position[0] + off[0], scn.grasp.position[1] + off[1])
     Z = box_vertices(int(sum(np.count_nonzero(np.atleast_1d(v)) for v in d["uncertainty"].values())))
     lo, hi, status = ConeOracle(scn, scn.mode, Z).cones(phi, grasp)
-    robust = robust_motion_cone(scn, phi, grasp)
+    robust = robust_motion_cone(scn, phi, grasp, method="vertex")
     event(f"{key} robust {'empty' if robust is None else 'non-empty'}")
     # each vertex cone equals the brute force at that vertex (parameters perturbed by hand)
     refs = []

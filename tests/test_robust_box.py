@@ -14,7 +14,8 @@ def test_vertex_rule_fails_near_61deg_and_box_cone_holds(s1):
     # MECHANICS 7: on S1 near 61-63 deg interior points of the box have cones that stick out of
     # the vertex cone by up to about 1 deg; the conservative cone must hold for all of them.
     a = math.radians(61)
-    vertex = check_robust_cone(s1, a, n_samples=500, rng=np.random.default_rng(7))
+    vertex = check_robust_cone(s1, a, n_samples=500, rng=np.random.default_rng(7),
+                               method="vertex")
     assert vertex.n_violations >= 1
     assert 0.3 < math.degrees(vertex.max_violation) < 1.5
     box = check_robust_cone(s1, a, n_samples=500, rng=np.random.default_rng(7), method="box")
@@ -39,7 +40,7 @@ def test_box_cone_independent_interior_check(s1):
 def test_robust_cone_equals_intersection_of_vertex_cones(s2):
     a = math.radians(60)
     lo, hi, _ = vertex_oracle(s2).cones(a, s2.grasp.position)
-    rc = robust_motion_cone(s2, a)
+    rc = robust_motion_cone(s2, a, method="vertex")
     # by hand: all cones overlap here, so the intersection is [max lo, min hi] on one branch
     lo_u = rc.mid + np.array([math.remainder(x - rc.mid, 2 * math.pi) for x in lo])
     hi_u = lo_u + (hi - lo)
@@ -53,3 +54,4 @@ def test_no_uncertainty_robust_equals_nominal(s3):
     a = math.radians(-30)
     assert robust_motion_cone(s3, a) == motion_cone(s3, a)
     assert robust_motion_cone(s3, a, method="box") == motion_cone(s3, a)
+    assert robust_motion_cone(s3, a, method="vertex") == motion_cone(s3, a)

@@ -1,0 +1,302 @@
+"""The sound robust motion cone, the default (issue 11; docs/robust-cones.md; MECHANICS.md 7, 9).
+
+Sound: for every parameter point of the uncertainty box, the returned cone lies inside that
+point's exact cone. Tight: each edge at most 0.05 deg inside the true worst case. The true worst
+cases here are computed independently of contact_modes.sound: exact per-point cones (the closed-
+form kernel, checked against the brute force in test_cone_bruteforce.py) at dense box samples
+(vertices, 201 points along every box edge, random interior points) refined by
+scipy.optimize.differential_evolution over the box.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from mechanics_reference import KINDS, random_case
+from scipy.optimize import differential_evolution
+
+from contact_modes import Cone, Scenario, motion_cone
+from contact_modes.cones import (
+    ConeOracle,
+    SoundOracle,
+    box_vertices,
+    check_robust_cone,
+    robust_motion_cone,
+    robust_motion_cone_result,
+    robust_oracle,
+    sound_oracle,
+    uncertainty_dims,
+    vertex_oracle,
+)
+
+DEG = math.pi / 180.0
+TIGHT = 0.05 * DEG  # the sound cone may be at most this much narrower per edge (issue 11)
+
+
+def r(deg: float) -> float:
+    return math.radians(deg)
+
+
+# ------------------------------------------------------------------------------------------
+# independent worst cases over the box
+# ------------------------------------------------------------------------------------------
+
+def _cones(scn, mode, angle, grasp, Z):
+    lo, hi, st = ConeOracle(scn, mode, np.atleast_2d(Z)).cones(angle, grasp)
+    return lo, hi
+
+
+def _dense(d: int, rng: np.random.Generator, n_random: int, n_edge: int = 201) -> np.ndarray:
+    V = box_vertices(d)
+    pts = [V, rng.uniform(-1.0, 1.0, size=(n_random, d))]
+    if d <= 6:
+        t = np.linspace(-1.0, 1.0, n_edge)
+        for v in V:
+            for j in range(d):
+                if v[j] < 0:  # each edge once
+                    P = np.tile(v, (n_edge, 1))
+                    P[:, j] = t
+                    pts.append(P)
+    return np.vstack(pts)
+
+
+def true_worst_case(scn, angle, grasp, ref, seed=0, mode=None):
+    """(max over the box of lo, min over the box of hi), unwrapped near ref (rad)."""
+    mode = mode or scn.mode
+    d = len(uncertainty_dims(scn))
+    P = _dense(d, np.random.default_rng(seed), 20_000)
+    lo, hi = _cones(scn, mode, angle, grasp, P)
+    assert not np.isnan(lo).any()
+    lu = ref + np.remainder(lo - ref + math.pi, 2 * math.pi) - math.pi
+    hu = lu + (hi - lo)
+
+    def edge(x, side):
+        a, b = _cones(scn, mode, angle, grasp, np.asarray(x, float).T)
+        au = ref + np.remainder(a - ref + math.pi, 2 * math.pi) - math.pi
+        return -au if side == 0 else au + (b - a)
+
+    best = [float(lu.max()), float(hu.min())]
+    for side, x0 in ((0, P[int(np.argmax(lu))]), (1, P[int(np.argmin(hu))])):
+        res = differential_evolution(edge, [(-1.0, 1.0)] * d, args=(side,), seed=seed, x0=x0,
+                                     tol=1e-12, maxiter=300, popsize=20, polish=False,
+                                     vectorized=True, updating="deferred")
+        v = -res.fun if side == 0 else res.fun
+        best[side] = max(best[side], v) if side == 0 else min(best[side], v)
+    return best[0], best[1]
+
+
+def violation(scn, mode, angle, grasp, cone: Cone, Z: np.ndarray) -> np.ndarray:
+    """How far (rad) the cone reaches outside each point's exact cone (<= 0: inside; 10 for a
+    point whose cone is empty)."""
+    lo, hi = _cones(scn, mode, angle, grasp, Z)
+    out = np.full(lo.shape, 10.0)
+    ok = ~np.isnan(lo)
+    w = hi[ok] - lo[ok]
+    off = np.remainder(cone.lo - lo[ok], 2 * math.pi)
+    inside = off <= w
+    out[ok] = np.where(inside, off + cone.width - w, np.minimum(2 * math.pi - off, off - w))
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# API: the default, the oracles
+# ------------------------------------------------------------------------------------------
+
+def test_sound_is_the_default_and_oracles_share_the_interface(s1):
+    a, g = r(61), s1.grasp.position
+    orc = sound_oracle(s1)
+    assert isinstance(orc, SoundOracle) and robust_oracle(s1) is orc
+    assert robust_oracle(s1, method="vertex") is vertex_oracle(s1)
+    assert orc.scenario is s1 and orc.mode == s1.mode and len(orc) == 16
+    assert orc.cone(a, g) == orc.intersection(a, g).cone == robust_motion_cone(s1, a)
+    assert robust_motion_cone(s1, a) == robust_motion_cone(s1, a, method="sound")
+    assert robust_motion_cone_result(s1, a).reason == "feasible"
+    with pytest.raises(ValueError):
+        robust_oracle(s1, method="box")
+    # the sampling check now checks the sound default: no violation where the vertex rule has
+    chk = check_robust_cone(s1, a, n_samples=500, rng=np.random.default_rng(7))
+    assert chk.ok and chk.cone == robust_motion_cone(s1, a)
+    assert not check_robust_cone(s1, a, n_samples=500, rng=np.random.default_rng(7),
+                                 method="vertex").ok
+
+
+# ------------------------------------------------------------------------------------------
+# the known failures of the vertex rule (MECHANICS 7, issue 11)
+# ------------------------------------------------------------------------------------------
+
+def test_s1_61deg_sound_cone_within_005_deg_of_the_true_worst_case(s1):
+    a, g = r(61), s1.grasp.position
+    vertex = robust_motion_cone(s1, a, method="vertex")
+    nominal = motion_cone(s1, a)
+    sound = robust_motion_cone(s1, a)
+    lo, hi = true_worst_case(s1, a, g, vertex.mid)
+    # issue 11: vertex [-25.710, -23.177], true worst case [-24.650, -23.177], nominal
+    # [-25.418, -20.149]
+    assert vertex.degrees() == pytest.approx((-25.710, -23.177), abs=1e-3)
+    assert (math.degrees(lo), math.degrees(hi)) == pytest.approx((-24.650, -23.177), abs=2e-3)
+    assert nominal.degrees() == pytest.approx((-25.418, -20.149), abs=1e-3)
+    # never wider than the truth, at most 0.05 deg narrower
+    assert lo <= sound.lo <= lo + TIGHT
+    assert hi - TIGHT <= sound.hi <= hi
+    # inside the nominal cone (the vertex cone is not: it starts 0.29 deg below it)
+    assert nominal.contains(sound.lo) and nominal.contains(sound.hi)
+    assert not nominal.contains(vertex.lo)
+
+
+@pytest.mark.parametrize("deg", [79, 80, 81, 82, 83, 84, 85])
+def test_s2_79_to_85deg_sound_cone_within_005_deg_of_the_true_worst_case(s2, deg):
+    a, g = r(deg), s2.grasp.position
+    vertex = robust_motion_cone(s2, a, method="vertex")
+    sound = robust_motion_cone(s2, a)
+    lo, hi = true_worst_case(s2, a, g, vertex.mid)
+    assert sound is not None
+    assert lo <= sound.lo <= lo + TIGHT
+    assert hi - TIGHT <= sound.hi <= hi
+    if deg == 85:
+        # the vertex rule's upper edge is 0.36 deg too wide here (issue 11)
+        assert math.degrees(vertex.hi - hi) == pytest.approx(0.36, abs=0.01)
+
+
+def test_s1_60_to_64deg_sound_is_within_tolerance_where_the_vertex_rule_fails(s1):
+    g = s1.grasp.position
+    worst_vertex_error = 0.0
+    for deg in (60, 62, 63, 64):
+        a = r(deg)
+        vertex = robust_motion_cone(s1, a, method="vertex")
+        sound = robust_motion_cone(s1, a)
+        lo, hi = true_worst_case(s1, a, g, vertex.mid)
+        assert lo <= sound.lo <= lo + TIGHT, deg
+        assert hi - TIGHT <= sound.hi <= hi, deg
+        worst_vertex_error = max(worst_vertex_error, lo - vertex.lo)
+    assert math.degrees(worst_vertex_error) > 0.5  # the vertex rule is off by more than 0.5 deg
+
+
+# ------------------------------------------------------------------------------------------
+# MECHANICS 9 outcomes with the sound default
+# ------------------------------------------------------------------------------------------
+
+def test_s1_robust_outcomes_of_section_9_hold_with_the_sound_cone(s1):
+    for deg in (89, 75, 60):
+        assert robust_motion_cone(s1, r(deg)) is not None, deg
+    res = robust_motion_cone_result(s1, r(90))
+    assert res.cone is None
+    assert "no admissible point" in res.reason and "vertex" in res.reason
+    # narrowest at 60 deg: a few tenths of a degree wide (the vertex rule says 0.49)
+    w = math.degrees(robust_motion_cone(s1, r(60)).width)
+    assert 0.25 < w < math.degrees(robust_motion_cone(s1, r(60), method="vertex").width)
+
+
+# ------------------------------------------------------------------------------------------
+# properties: inside the nominal cone and every vertex cone
+# ------------------------------------------------------------------------------------------
+
+_BUILTIN = {"s1": ((60.0, 89.0), 16), "s2": ((20.0, 85.0), 32), "m1": ((60.0, 89.0), 16)}
+
+
+def _inside(inner: Cone, outer: Cone, tol: float = 1e-12) -> bool:
+    off = (inner.lo - outer.lo + tol) % (2 * math.pi)
+    return off + inner.width <= outer.width + 2 * tol
+
+
+@settings(derandomize=True, max_examples=40, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(key=st.sampled_from(sorted(_BUILTIN)), u=st.floats(0.0, 1.0),
+       off=st.tuples(st.floats(-0.002, 0.002), st.floats(-0.002, 0.002)))
+def test_sound_cone_inside_nominal_and_every_vertex_cone(s1, s2, m1, key, u, off):
+    scn = {"s1": s1, "s2": s2, "m1": m1}[key]
+    (a0, a1), nv = _BUILTIN[key]
+    a = r(a0 + u * (a1 - a0))
+    g = (scn.grasp.position[0] + off[0], scn.grasp.position[1] + off[1])
+    sound = robust_motion_cone(scn, a, g)
+    vertex = robust_motion_cone(scn, a, g, method="vertex")
+    event(f"{key}: {'empty' if sound is None else 'non-empty'}")
+    if sound is None:
+        return
+    assert vertex is not None  # a vertex with an empty cone makes the sound cone empty too
+    nominal = motion_cone(scn, a, g)
+    assert _inside(sound, nominal)
+    assert _inside(sound, vertex)
+    lo, hi, _ = vertex_oracle(scn).cones(a, g)
+    assert len(lo) == nv and not np.isnan(lo).any()
+    for lo_i, hi_i in zip(lo, hi, strict=True):
+        assert _inside(sound, Cone(float(lo_i), float(hi_i)))
+
+
+# ------------------------------------------------------------------------------------------
+# soundness on random scenarios of all six mode kinds
+# ------------------------------------------------------------------------------------------
+
+def _uncertain_case(rng: np.random.Generator, kind: str) -> tuple[dict, float]:
+    d, phi = random_case(rng, kind)
+    h = float(rng.uniform(0.001, 0.004))
+    unc = {"grasp.position": [h, h], "object.com": [float(rng.uniform(0.0005, 0.003))] * 2}
+    extra = rng.integers(4)
+    if extra == 1:
+        unc["object.mass"] = 0.1 * d["object"]["mass"]
+    elif extra == 2 and d["surfaces"]:
+        s = d["surfaces"][0]
+        unc[f"surfaces.{s['name']}.friction"] = 0.2 * s["friction"]
+    elif extra == 3:
+        c = d["mode"]["contacts"][0]
+        k = c.get("vertex", c.get("face", 0))
+        unc[f"object.vertices.{k}"] = [0.001, 0.001]
+    d["uncertainty"] = unc
+    return d, phi
+
+
+N_RANDOM = 6  # per kind
+
+
+@pytest.fixture(scope="module")
+def random_outcomes():
+    out = []
+    for i, kind in enumerate(KINDS):
+        rng = np.random.default_rng(5000 + i)
+        n = 0
+        while n < N_RANDOM:
+            d, phi = _uncertain_case(rng, kind)
+            scn = Scenario.from_dict(d)
+            vertex = robust_motion_cone(scn, phi, method="vertex")
+            if vertex is None:
+                continue  # robustly infeasible at the vertices already: nothing to check
+            n += 1
+            res = robust_motion_cone_result(scn, phi)
+            out.append((kind, d, phi, scn, vertex, res))
+    return out
+
+
+def test_random_scenarios_no_box_point_excludes_part_of_the_sound_cone(random_outcomes):
+    checked = 0
+    for kind, d, phi, scn, vertex, res in random_outcomes:
+        cone = res.cone
+        if cone is None:
+            continue
+        checked += 1
+        g = scn.grasp.position
+        dim = len(uncertainty_dims(scn))
+        P = _dense(dim, np.random.default_rng(1), 4000, n_edge=41)
+        v = violation(scn, scn.mode, phi, g, cone, P)
+        assert v.max() <= 1e-9, (kind, math.degrees(v.max()), P[int(np.argmax(v))], d)
+
+        def f(x):
+            return -violation(scn, scn.mode, phi, g, cone, np.asarray(x, float).T)
+
+        best = differential_evolution(f, [(-1.0, 1.0)] * dim, seed=2, maxiter=25, popsize=8,
+                                      x0=P[int(np.argmax(v))], polish=False, vectorized=True,
+                                      updating="deferred", tol=1e-12)
+        assert -best.fun <= 1e-9, (kind, math.degrees(-best.fun), best.x, d)
+        # within the vertex cone, and not needlessly narrow where the vertex rule is right
+        assert _inside(cone, vertex)
+    assert checked >= len(random_outcomes) // 2
+
+
+def test_random_scenarios_cover_all_kinds_and_are_mostly_certified(random_outcomes):
+    kinds = {k for k, *_ in random_outcomes}
+    assert kinds == set(KINDS)
+    uncert = [res for *_, res in random_outcomes if "not certified" in res.reason]
+    # an uncertified state is returned empty (sound, but conservative); keep it rare
+    assert len(uncert) <= len(random_outcomes) // 6, [r.reason for r in uncert]
