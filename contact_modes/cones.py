@@ -325,7 +325,7 @@ def vertex_oracle(scn: Scenario, mode: ContactMode | None = None) -> ConeOracle:
 # the sound robust cone (docs/robust-cones.md)
 # ------------------------------------------------------------------------------------------
 
-SOUND_TOL = math.radians(0.03)  # certified gap per edge: at most this much narrower than the truth
+SOUND_TOL = math.radians(0.04)  # certified gap per edge: at most this much narrower than the truth
 SOUND_BUDGET = 6000             # sub-boxes per edge before giving up (then: empty, "not certified")
 SOUND_SAFETY = 1e-9             # rad, covers floating-point rounding of the bounds (not rigorous)
 

@@ -21,6 +21,7 @@ import numpy as np
 from . import _kernel as K
 
 DEBUG = False
+SPLIT_FREE = 1.0
 
 # candidate edge kinds (MECHANICS 5)
 C_END0 = 0     # psi = 0 arc end (also W* of one sliding contact)
@@ -1089,7 +1090,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         for i in range(ndim):
                             w = max(abs(A[i + 1, 0]), abs(A[i + 1, 1]))
                             if gmax[i] > 0.0:
-                                w += 1e3  # prefer non-monotone dimensions
+                                w *= SPLIT_FREE  # weight of non-monotone dimensions
                             if w > best_w and zhi[i] > zlo[i]:
                                 best_w = w
                                 split_dim = i
