@@ -1,21 +1,30 @@
 """Benchmark: time per motion cone (nominal, robust with 16 and 32 vertices) and edge error
 against a brute-force reference (dense sampling of the WS-LS arc plus bounded refinement).
 
-Run: ``python bench/bench_cones.py [--repeat N]``. Prints a table; no assertions.
-Targets (issue 2): nominal <= 20 us, robust 32-vertex <= 300 us, error <= 0.01 deg.
+Run: ``python bench/bench_cones.py [--repeat N] [--fresh N] [--accuracy]``. Prints tables; no
+assertions. Targets (issue 2): nominal <= 20 us, robust 32-vertex <= 300 us, error <= 0.01 deg.
+Issue 11: the sound robust cone (the default) against the vertex rule per query on FRESH states
+(every query a distinct angle and grasp; nothing is cached per state), and with ``--accuracy``
+its under-width against the true worst case over the box (dense samples plus differential
+evolution) on 1-deg grids of S1 and S2.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import timeit
+from pathlib import Path
 
 import numpy as np
 from scipy import optimize
 
+# the checkout this file is in, before any installed copy of the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 from contact_modes import motion_cone, nominal_oracle, robust_motion_cone, vertex_oracle
-from contact_modes.cones import ConeOracle, box_vertices, uncertainty_dims
+from contact_modes.cones import ConeOracle, box_vertices, sound_oracle, uncertainty_dims
 from contact_modes.geometry import GRAVITY, rot
 from rrt_inhand import load_scenario
 
@@ -104,9 +113,123 @@ def time_us(fn, repeat):
     return min(timeit.repeat(fn, number=n, repeat=5)) / n * 1e6
 
 
+def fresh_states(scn, lo_deg, hi_deg, n, seed=0):
+    """n distinct (angle, grasp) states: angles spread over the range, grasps offset by up to
+    2 mm from the scenario's (so no two queries share a state)."""
+    rng = np.random.default_rng(seed)
+    ang = np.radians(rng.uniform(lo_deg, hi_deg, n))
+    g0 = np.array(scn.grasp.position)
+    gs = g0 + rng.uniform(-0.002, 0.002, size=(n, 2))
+    return [(float(a), (float(g[0]), float(g[1]))) for a, g in zip(ang, gs, strict=True)]
+
+
+def time_fresh(orc, states):
+    """Per-query times (us) over distinct states, one query each."""
+    out = np.empty(len(states))
+    for i, (a, g) in enumerate(states):
+        t = timeit.default_timer()
+        orc.cone(a, g)
+        out[i] = (timeit.default_timer() - t) * 1e6
+    return out
+
+
+def fresh_table(n):
+    rows = []
+    for name, rng_deg in (("s1-single-pivot", (60.0, 89.0)), ("s2-two-point", (40.0, 85.0))):
+        scn = load_scenario(name)
+        states = fresh_states(scn, *rng_deg, n)
+        v, snd = vertex_oracle(scn), sound_oracle(scn)
+        v.cone(*states[0])
+        snd.cone(*states[0])  # JIT warm-up, not timed below
+        tv = time_fresh(v, states)
+        b0 = snd.stats.copy()
+        ts = time_fresh(snd, states)
+        boxes = (snd.stats - b0)[0] / len(states)
+        empty_s = sum(snd.cone(a, g) is None for a, g in states)
+        empty_v = sum(v.cone(a, g) is None for a, g in states)
+        rows.append((f"{name[:2].upper()} ({len(v)} vertices)", tv, ts, boxes, empty_v, empty_s))
+    print(f"\nsound vs vertex rule, {n} fresh states each (us per query)")
+    print(f"| {'scenario':<17} | {'vertex mean':>11} | {'sound mean':>10} | {'sound median':>12} "
+          f"| {'sound p90':>9} | {'sound max':>9} | {'ratio (mean)':>12} | {'boxes/query':>11} "
+          f"| {'empty v/s':>9} |")
+    print("|" + "|".join("-" * (w + 2) for w in (17, 11, 10, 12, 9, 9, 12, 11, 9)) + "|")
+    for name, tv, ts, boxes, ev, es in rows:
+        print(f"| {name:<17} | {tv.mean():>11.1f} | {ts.mean():>10.1f} | {np.median(ts):>12.1f} "
+              f"| {np.percentile(ts, 90):>9.1f} | {ts.max():>9.1f} | {ts.mean() / tv.mean():>12.1f} "
+              f"| {boxes:>11.1f} | {f'{ev}/{es}':>9} |")
+
+
+def true_worst(scn, a, g, ref, seed=0):
+    """Independent worst case of each edge over the box: exact per-point cones at the vertices,
+    201 points along every box edge and 20000 random points, refined by differential evolution."""
+    from scipy.optimize import differential_evolution
+
+    d = len(uncertainty_dims(scn))
+    V = box_vertices(d)
+    t = np.linspace(-1, 1, 201)
+    pts = [V, np.random.default_rng(seed).uniform(-1, 1, (20000, d))]
+    for v in V:
+        for j in range(d):
+            if v[j] < 0:
+                P = np.tile(v, (len(t), 1))
+                P[:, j] = t
+                pts.append(P)
+    P = np.vstack(pts)
+
+    def edges(Z):
+        lo, hi, _ = ConeOracle(scn, scn.mode, np.atleast_2d(Z)).cones(a, g)
+        lu = ref + np.remainder(lo - ref + math.pi, 2 * math.pi) - math.pi
+        return lu, lu + (hi - lo)
+
+    lu, hu = edges(P)
+    if np.isnan(lu).any():
+        return None
+    best = [lu.max(), hu.min()]
+    for side, x0 in ((0, P[np.argmax(lu)]), (1, P[np.argmin(hu)])):
+        f = (lambda x: -edges(np.asarray(x).T)[0]) if side == 0 else \
+            (lambda x: edges(np.asarray(x).T)[1])
+        r = differential_evolution(f, [(-1, 1)] * d, seed=seed, x0=x0, tol=1e-12, maxiter=300,
+                                   popsize=20, polish=False, vectorized=True, updating="deferred")
+        best[side] = max(best[side], -r.fun) if side == 0 else min(best[side], r.fun)
+    return float(best[0]), float(best[1])
+
+
+def accuracy_table():
+    print("\nsound cone against the true worst case over the box (deg; 1-deg grids, initial grasp)")
+    print(f"| {'scenario':<8} | {'states':>6} | {'max under-width per edge':>24} | "
+          f"{'max over-width (must be <= 0)':>29} | {'vertex rule max over-width':>26} |")
+    print("|" + "|".join("-" * (w + 2) for w in (8, 6, 24, 29, 26)) + "|")
+    for name, (a0, a1) in (("s1-single-pivot", (60, 89)), ("s2-two-point", (40, 85))):
+        scn = load_scenario(name)
+        g = scn.grasp.position
+        under = over = vover = 0.0
+        n = 0
+        for deg in range(a0, a1 + 1):
+            a = math.radians(deg)
+            v = robust_motion_cone(scn, a, method="vertex")
+            c = robust_motion_cone(scn, a)
+            if v is None:
+                continue
+            tw = true_worst(scn, a, g, v.mid)
+            if tw is None or c is None:
+                continue
+            lo, hi = tw
+            clo = lo + math.remainder(c.lo - lo, 2 * math.pi)
+            chi = clo + c.width
+            n += 1
+            under = max(under, clo - lo, hi - chi)
+            over = max(over, lo - clo, chi - hi)
+            vlo = lo + math.remainder(v.lo - lo, 2 * math.pi)
+            vover = max(vover, lo - vlo, vlo + v.width - hi)
+        print(f"| {name[:2].upper():<8} | {n:>6} | {math.degrees(under):>24.4f} | "
+              f"{math.degrees(over):>29.2e} | {math.degrees(vover):>26.3f} |")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2000)
+    ap.add_argument("--fresh", type=int, default=300, help="fresh states per scenario (sound)")
+    ap.add_argument("--accuracy", action="store_true", help="sound vs true worst case (slow)")
     args = ap.parse_args(argv)
     s1 = load_scenario("s1-single-pivot")
     s2 = load_scenario("s2-two-point")
@@ -138,21 +261,26 @@ def main(argv=None) -> None:
                                                            args.repeat), err_nominal(s1, a1)))
     rows.append(("nominal S2 60deg (motion_cone)", time_us(lambda: motion_cone(s2, a2),
                                                            args.repeat), err_nominal(s2, a2)))
-    rows.append(("robust 16 vertices S1 (oracle)", time_us(
+    rows.append(("robust 16 vertices S1 (vertex oracle)", time_us(
         lambda: v1.cone(a1, s1.grasp.position), args.repeat), err_vertices(s1, a1)))
-    rows.append(("robust 16 vertices S1 (API)", time_us(lambda: robust_motion_cone(s1, a1),
-                                                        args.repeat), math.nan))
-    rows.append(("robust 32 vertices S2 (oracle)", time_us(
+    rows.append(("robust sound S1 70deg (API)", time_us(lambda: robust_motion_cone(s1, a1),
+                                                        max(1, args.repeat // 100)), math.nan))
+    rows.append(("robust 32 vertices S2 (vertex oracle)", time_us(
         lambda: v2.cone(a2, s2.grasp.position), args.repeat), err_vertices(s2, a2)))
-    rows.append(("robust 32 vertices S2 (API)", time_us(lambda: robust_motion_cone(s2, a2),
-                                                        args.repeat), math.nan))
+    rows.append(("robust sound S2 60deg (API)", time_us(lambda: robust_motion_cone(s2, a2),
+                                                        max(1, args.repeat // 100)), math.nan))
     rows.append(("robust box S1 61deg (method=box)", time_us(
         lambda: robust_motion_cone(s1, math.radians(61), method="box"), 3), math.nan))
+    rows.append(("robust 16 vertices S1 (vertex API)", time_us(
+        lambda: robust_motion_cone(s1, a1, method="vertex"), args.repeat), math.nan))
     print(f"| {'cone':<34} | {'time (us)':>10} | {'max edge error (deg)':>20} |")
     print(f"|{'-' * 36}|{'-' * 12}|{'-' * 22}|")
     for name, t, e in rows:
         es = "-" if math.isnan(e) else f"{e:.2e}"
         print(f"| {name:<34} | {t:>10.1f} | {es:>20} |")
+    fresh_table(args.fresh)
+    if args.accuracy:
+        accuracy_table()
 
 
 if __name__ == "__main__":

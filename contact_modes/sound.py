@@ -491,6 +491,27 @@ def root_point(M, br, ik, flag):
     return root_from_line(M, ex, ey, delta, c12, br, flag)
 
 
+def root_angle(M, ex, ey, delta, br, e_a, sign, flag):
+    """sign * angle of the root direction -W_xy as angle(u) + [pi if br > 0] + br atan(delta /
+    sqrt(F^2 - delta^2)): the same function as the angle of root_from_line's direction, written
+    as a sum so that its two parts keep their own (well conditioned) derivatives."""
+    n = ex.shape[0]
+    mu = d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag)
+    if flag[0] != 0:
+        return d_const(0.0, n)
+    at = d_atan(d_mul(delta, d_recip(mu, flag)))
+    cx = ex[n - 1, 0]
+    cy = ey[n - 1, 0]
+    au = angle_dual(ex, ey, cx, cy, 0.0, 1.0, flag)  # angle of u from its centre direction
+    if flag[0] != 0:
+        return d_const(0.0, n)
+    th_u = math.atan2(cy, cx)
+    c_dir = th_u + (math.pi if br > 0 else 0.0) + br * at[n - 1, 0]
+    th_c = e_a + K._wrap(c_dir - e_a)
+    out = d_add(au, d_scale(d_addc(at, -at[n - 1, 0]), br))
+    return d_scale(d_addc(out, th_c), sign)
+
+
 def root_from_line(M, ex, ey, delta, c12, br, flag):
     mu = d_scale(d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag), br)
     # n = (-u_y, u_x): cross(u, n) = 1
@@ -690,7 +711,7 @@ def _cand_dir(M, kd, ps, kw, br, omega, ik, flag):
     return dx, dy
 
 
-def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, cached):
+def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached):
     """sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
     centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
     valid, and only over the part of the sub-box where the arc point is admissible (it straddles
@@ -707,6 +728,17 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, cached):
             return d_const(0.0, n), 0, -1
         f1 = np.zeros(1, dtype=np.int64)
         A = _angle_at(dx, dy, e_a, sign, f1)
+        if kd == C_ROOT:
+            f3 = np.zeros(1, dtype=np.int64)
+            if cached:
+                B = root_angle(M, LC[0], LC[1], LC[2], br, e_a, sign, f3)
+            else:
+                ex, ey, delta, c12 = _root_line(M, f3)
+                B = root_angle(M, ex, ey, delta, br, e_a, sign, f3)
+            if f3[0] == 0:
+                if f1[0] == 0:
+                    return d_meet(A, B), 0, -1
+                return B, 0, -1
         if f1[0] == 0:
             return A, 0, -1
         return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
@@ -841,7 +873,7 @@ def _angle_at(dx, dy, e_a, sign, flag):
     return angle_dual(dx, dy, ax, ay, th_a, sign, flag)
 
 
-def _topology(M, kind, omega, ik, kw, flag, WC, RC):
+def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC):
     """Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5)
     and return (ok, g0_pos, g1_pos, g0_neg, g1_neg, br): end admissibility signs certified, and
     the branch of the W_m = 0 line that can meet the arc (0: none can). Fills the caches WC
@@ -878,6 +910,9 @@ def _topology(M, kind, omega, ik, kw, flag, WC, RC):
     ex, ey, delta, c12 = _root_line(M, flag)
     if flag[0] != 0:
         return False, g0p, g1p, g0n, g1n, 0
+    LC[0] = ex
+    LC[1] = ey
+    LC[2] = delta
     disc = d_sub(d_recip(M[S_IF], flag), d_sq(delta))
     if disc[0, 1] < 0.0:
         return True, g0p, g1p, g0n, g1n, 0  # the line misses the limit surface
@@ -953,6 +988,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     gmax = np.empty(ndim)
     WC = np.zeros((6, n, 2))
     RC = np.zeros((4, n, 2))
+    LC = np.zeros((3, n, 2))
     while top > 0:
         top -= 1
         zlo = blo[top].copy()
@@ -992,7 +1028,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
             w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
             kw = 1 if abs(w1m) >= abs(w2m) else 2
-            topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC)
+            topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC,
+                                                        LC)
             if topo_ok and flag[0] == 0:
                 # candidate set J covering every point of the sub-box
                 nj = 0
@@ -1046,7 +1083,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     for q in range(nj):
                         kq = jk[q]
                         A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
-                                                     flag, WC, RC, kind != K.KIND_SLIDE1)
+                                                     flag, WC, RC, LC, kind != K.KIND_SLIDE1)
                         if flag[0] != 0:
                             good = False
                             break
@@ -1098,7 +1135,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         Mf = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
                                    snormal, fingers, base0, bdim, bhw, nv, ns, zf, zf, fz)
                         Af, fmode, _ = cand_angle(Mf, kq, jp[q], kw, br, omega, ik, sign * th_c,
-                                                  sign, fz, WC, RC, False)
+                                                  sign, fz, WC, RC, LC, False)
                         if fz[0] != 0 or fmode != 0:
                             good = False
                             break
@@ -1210,7 +1247,7 @@ def _maybe_jit():
     jit = numba.njit(cache=True, fastmath=False)
     for name in ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc", "d_mul", "_isq",
                  "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar", "_contact", "_cross_m",
-                 "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "root_from_line", "angle_dual",
+                 "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "root_angle", "root_from_line", "angle_dual",
                  "_seg_range_arg", "point_cone", "_cand_dir", "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology", "line_search", "edge_bound",
                  "sound_batch"):
         g[name] = jit(g[name])
