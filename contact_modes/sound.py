@@ -605,6 +605,75 @@ def _seg_range_arg(dell, a, b, res):
     res[3] = thi
 
 
+def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                    snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc):
+    """Direction angle (atan2, rad) of candidate kd at the point z, in floats: the same
+    formulas as the interval model (psi_W's ray quadratic, root_from_line, slide t). NaN if
+    undefined there."""
+    nb = base0.shape[0]
+    p = np.empty(nb)
+    for k in range(nb):
+        p[k] = base0[k] + (bhw[k] * z[bdim[k]] if bdim[k] >= 0 else 0.0)
+    com = np.array([p[2], p[3]])
+    verts = np.empty((nv, 2))
+    for k in range(nv):
+        verts[k, 0] = p[7 + 2 * k]
+        verts[k, 1] = p[8 + 2 * k]
+    smu = np.zeros(max(ns, 1))
+    for k in range(ns):
+        smu[k] = p[7 + 2 * nv + k]
+    cmu = np.zeros(max(nc, 1))
+    for k in range(nc):
+        cmu[k] = p[7 + 2 * nv + ns + k]
+    f = fingers * p[5] * p[6]
+    it1 = 1.0 / (f * f)
+    it3 = it1 / (kappa * kappa)
+    px = gx + p[0]
+    py = gy + p[1]
+    L = np.empty((4, 3))
+    st = K.loads(phi, px, py, omega, kind, ctype, cidx, eidx, along, slide, snormal, com, p[4],
+                 verts, smu, cmu, L)
+    if st != K.OK:
+        return math.nan
+    if kd == C_SLIDE:
+        _, _, nx, ny, _ = K.contact_geometry(0, phi, px, py, ctype, cidx, eidx, along, snormal,
+                                             verts, smu, cmu)
+        return math.atan2(-slide[0] * nx, slide[0] * ny)
+    if kd == C_ROOT:
+        w1m = L[1, 2]
+        w2m = L[2, 2]
+        ux = w2m * L[1, 0] - w1m * L[2, 0]
+        uy = w2m * L[1, 1] - w1m * L[2, 1]
+        nu = math.hypot(ux, uy)
+        ex = ux / nu
+        ey = uy / nu
+        c12 = L[1, 0] * L[2, 1] - L[1, 1] * L[2, 0]
+        delta = (ux * L[0, 1] - L[0, 2] * c12) / nu
+        m2 = 1.0 / it1 - delta * delta
+        if not m2 > 0.0:
+            return math.nan
+        mu = br * math.sqrt(m2)
+        wx = mu * ex - delta * ey
+        wy = mu * ey + delta * ex
+        return math.atan2(-wy, -wx)
+    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
+    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
+    ux = cp * L[1, 0] + sp * L[2, 0]
+    uy = cp * L[1, 1] + sp * L[2, 1]
+    um = cp * L[1, 2] + sp * L[2, 2]
+    q = (ux * ux + uy * uy) * it1 + um * um * it3
+    b = uy * L[0, 1] * it1 + um * L[0, 2] * it3
+    cc = L[0, 1] * L[0, 1] * it1 + L[0, 2] * L[0, 2] * it3 - 1.0
+    if not cc < 0.0:
+        return math.nan
+    sv = -cc / (b + math.sqrt(b * b - q * cc))
+    wx = sv * ux
+    wy = L[0, 1] + sv * uy
+    wm = L[0, 2] + sv * um
+    k = wm * omega / (kappa * kappa)
+    return math.atan2(k * L[3, 1] - wy, k * L[3, 0] - wx)
+
+
 def point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
                kappa, base0, bdim, bhw, nv, ns, nc, out):
     """Exact cone at box point z. out (8,) = lo, hi (unwrapped raw), kind_lo, psi_lo, kind_hi,
@@ -1131,15 +1200,16 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             if w > best_w and zhi[i] > zlo[i]:
                                 best_w = w
                                 split_dim = i
-                        fz = np.zeros(1, dtype=np.int64)
-                        Mf = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
-                                   snormal, fingers, base0, bdim, bhw, nv, ns, zf, zf, fz)
-                        Af, fmode, _ = cand_angle(Mf, kq, jp[q], kw, br, omega, ik, sign * th_c,
-                                                  sign, fz, WC, RC, LC, False)
-                        if fz[0] != 0 or fmode != 0:
+                        # the candidate at the anchor point, on the branch of the centre
+                        # (within 90 deg of the centre's direction, certified above)
+                        af = point_candidate(zf, kq, jp[q], br, phi, gx, gy, omega, kind, ctype,
+                                             cidx, eidx, along, slide, snormal, fingers, kappa,
+                                             base0, bdim, bhw, nv, ns, nc)
+                        if not math.isfinite(af):
                             good = False
                             break
-                        ubq = min(A[0, 1], Af[0, 1] + slack)
+                        vf = sign * (th_c + K._wrap(af - th_c))
+                        ubq = min(A[0, 1], vf + slack)
                         if ubq > ub:
                             ub = ubq
                         # the exact edge at the face point improves the lower bound
@@ -1248,7 +1318,7 @@ def _maybe_jit():
     for name in ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc", "d_mul", "_isq",
                  "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar", "_contact", "_cross_m",
                  "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "root_angle", "root_from_line", "angle_dual",
-                 "_seg_range_arg", "point_cone", "_cand_dir", "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology", "line_search", "edge_bound",
+                 "_seg_range_arg", "point_candidate", "point_cone", "_cand_dir", "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology", "line_search", "edge_bound",
                  "sound_batch"):
         g[name] = jit(g[name])
 
