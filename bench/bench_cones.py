@@ -202,7 +202,7 @@ def accuracy_table():
     for name, (a0, a1) in (("s1-single-pivot", (60, 89)), ("s2-two-point", (40, 85))):
         scn = load_scenario(name)
         g = scn.grasp.position
-        under = over = vover = 0.0
+        under, over, vover = 0.0, -math.inf, 0.0
         n = 0
         for deg in range(a0, a1 + 1):
             a = math.radians(deg)

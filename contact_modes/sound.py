@@ -6,10 +6,12 @@ Numba-compiled like :mod:`contact_modes._kernel`. Notation (MECHANICS.md 3-5): b
 ``max_z lo(z)``, the upper edge's ``min_z hi(z)``; we bound ``f(z) = lo(z)`` (side 0) and
 ``f(z) = -hi(z)`` (side 1) from above.
 
-Interval "duals" are arrays of shape ``(D + 1, 2)``: row 0 encloses the value over a sub-box,
-rows ``1..D`` enclose the partial derivatives with respect to ``z_1..z_D`` over the sub-box
-(``[:, 0]`` lower, ``[:, 1]`` upper bound). Evaluated on a degenerate box (a point) they are the
-exact value and gradient there.
+Interval "duals" are arrays of shape ``(D + 2, 2)``: row 0 encloses the value over a sub-box,
+rows ``1..D`` enclose the partial derivatives with respect to the sub-box's local coordinates
+``u = (z - centre) / radius`` in ``[-1, 1]``, row ``D + 1`` holds the exact value at the centre
+(``[:, 0]`` lower, ``[:, 1]`` upper bound). After each nonlinear operation the value enclosure
+is intersected with the mean value form ``centre value + sum_i [-1, 1] max |d/du_i|``. There is
+no directed rounding (docs/robust-cones.md, assumption A1).
 """
 
 from __future__ import annotations
@@ -19,9 +21,6 @@ import math
 import numpy as np
 
 from . import _kernel as K
-
-DEBUG = False
-SPLIT_FREE = 1.0
 
 # candidate edge kinds (MECHANICS 5)
 C_END0 = 0     # psi = 0 arc end (also W* of one sliding contact)
@@ -1195,8 +1194,6 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                                 slack += gmax[i]
                         for i in range(ndim):
                             w = max(abs(A[i + 1, 0]), abs(A[i + 1, 1]))
-                            if gmax[i] > 0.0:
-                                w *= SPLIT_FREE  # weight of non-monotone dimensions
                             if w > best_w and zhi[i] > zlo[i]:
                                 best_w = w
                                 split_dim = i
@@ -1315,11 +1312,13 @@ def _maybe_jit():
         return
     g = globals()
     jit = numba.njit(cache=True, fastmath=False)
-    for name in ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc", "d_mul", "_isq",
-                 "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar", "_contact", "_cross_m",
-                 "model", "_gravity_c", "psi_W", "psi_point", "psi_vform", "_root_line", "root_disc", "root_point", "root_angle", "root_from_line", "angle_dual",
-                 "_seg_range_arg", "point_candidate", "point_cone", "_cand_dir", "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology", "line_search", "edge_bound",
-                 "sound_batch"):
+    for name in ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc",
+                 "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
+                 "_contact", "_cross_m", "model", "_gravity_c", "psi_W", "psi_point", "psi_vform",
+                 "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
+                 "angle_dual", "_seg_range_arg", "point_candidate", "point_cone", "_cand_dir",
+                 "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology",
+                 "line_search", "edge_bound", "sound_batch"):
         g[name] = jit(g[name])
 
 

@@ -282,7 +282,7 @@ def test_random_scenarios_no_box_point_excludes_part_of_the_sound_cone(random_ou
         v = violation(scn, scn.mode, phi, g, cone, P)
         assert v.max() <= 1e-9, (kind, math.degrees(v.max()), P[int(np.argmax(v))], d)
 
-        def f(x):
+        def f(x, scn=scn, phi=phi, g=g, cone=cone):
             return -violation(scn, scn.mode, phi, g, cone, np.asarray(x, float).T)
 
         best = differential_evolution(f, [(-1.0, 1.0)] * dim, seed=2, maxiter=25, popsize=8,
