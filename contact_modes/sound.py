@@ -1053,6 +1053,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     boxes = 0
     zc = np.empty(ndim)
     zf = np.empty(ndim)
+    zf2 = np.empty(ndim)
     gmax = np.empty(ndim)
     WC = np.zeros((6, n, 2))
     RC = np.zeros((4, n, 2))
@@ -1207,6 +1208,41 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             break
                         vf = sign * (th_c + K._wrap(af - th_c))
                         ubq = min(A[0, 1], vf + slack)
+                        # one free dimension: bound it from both of its faces, with the exact
+                        # values there and the derivative interval [-qn, pn] (two lines)
+                        nfree = 0
+                        ifree = -1
+                        for i in range(ndim):
+                            if not (A[i + 1, 0] > 0.0 or A[i + 1, 1] < 0.0):
+                                nfree += 1
+                                ifree = i
+                        if nfree == 1:
+                            zf2[:] = zf
+                            zf2[ifree] = zlo[ifree]
+                            am = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, omega, kind,
+                                                 ctype, cidx, eidx, along, slide, snormal,
+                                                 fingers, kappa, base0, bdim, bhw, nv, ns, nc)
+                            zf2[ifree] = zhi[ifree]
+                            ap = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, omega, kind,
+                                                 ctype, cidx, eidx, along, slide, snormal,
+                                                 fingers, kappa, base0, bdim, bhw, nv, ns, nc)
+                            if math.isfinite(am) and math.isfinite(ap):
+                                va = sign * (th_c + K._wrap(am - th_c))
+                                vb = sign * (th_c + K._wrap(ap - th_c))
+                                pn = max(A[ifree + 1, 1], 0.0)   # f' <= pn (per unit u)
+                                qn = max(-A[ifree + 1, 0], 0.0)  # f' >= -qn
+                                if pn + qn > 0.0:
+                                    us = (vb - va + qn - pn) / (pn + qn)
+                                else:
+                                    us = 0.0
+                                if us >= 1.0:
+                                    two = va + 2.0 * pn
+                                elif us <= -1.0:
+                                    two = vb + 2.0 * qn
+                                else:
+                                    two = va + pn * (us + 1.0)
+                                two = max(two, max(va, vb))
+                                ubq = min(ubq, two)
                         if ubq > ub:
                             ub = ubq
                         # the exact edge at the face point improves the lower bound
