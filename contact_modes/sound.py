@@ -786,7 +786,7 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
     W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint)."""
     n = M.shape[1]
     if kd == C_ROOT or kd == C_SLIDE:
-        if cached and kd == C_ROOT:
+        if (cached & 2) != 0 and kd == C_ROOT:
             ib = 0 if br > 0 else 1
             dx = RC[2 * ib]
             dy = RC[2 * ib + 1]
@@ -798,7 +798,7 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
         A = _angle_at(dx, dy, e_a, sign, f1)
         if kd == C_ROOT:
             f3 = np.zeros(1, dtype=np.int64)
-            if cached:
+            if (cached & 2) != 0:
                 B = root_angle(M, LC[0], LC[1], LC[2], br, e_a, sign, f3)
             else:
                 ex, ey, delta, c12 = _root_line(M, f3)
@@ -812,11 +812,11 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
         return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
     cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
     sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
-    if cached and kd == C_END0:
+    if (cached & 1) != 0 and kd == C_END0:
         wx = WC[0]
         wy = WC[1]
         wm = WC[2]
-    elif cached and kd == C_END1:
+    elif (cached & 1) != 0 and kd == C_END1:
         wx = WC[3]
         wy = WC[4]
         wm = WC[5]
@@ -941,6 +941,44 @@ def _angle_at(dx, dy, e_a, sign, flag):
     return angle_dual(dx, dy, ax, ay, th_a, sign, flag)
 
 
+def _centre_branch(M):
+    """Branch (+-1) of the W_m = 0 line's intersection that lies on the arc at the centre."""
+    n = M.shape[1]
+    c = n - 1
+    f1x = M[S_W1][c, 0]
+    f1y = M[S_W1 + 1][c, 0]
+    w1m = M[S_W1 + 2][c, 0]
+    f2x = M[S_W2][c, 0]
+    f2y = M[S_W2 + 1][c, 0]
+    w2m = M[S_W2 + 2][c, 0]
+    gy = M[S_G + 1][c, 0]
+    gm = M[S_G + 2][c, 0]
+    ux = w2m * f1x - w1m * f2x
+    uy = w2m * f1y - w1m * f2y
+    nu = math.hypot(ux, uy)
+    ex = ux / nu
+    ey = uy / nu
+    c12 = f1x * f2y - f1y * f2x
+    delta = (ux * gy - gm * c12) / nu
+    m2 = max(1.0 / M[S_IF][c, 0] - delta * delta, 0.0)
+    best = -1e300
+    out = 1
+    for ib in range(2):
+        br = 1.0 if ib == 0 else -1.0
+        mu = br * math.sqrt(m2)
+        wx = mu * ex - delta * ey
+        wy = mu * ey + delta * ex
+        px = wx
+        py = wy - gy
+        t1 = (px * f2y - py * f2x) / c12
+        t2 = (f1x * py - f1y * px) / c12
+        sc = min(t1, t2)
+        if sc > best:
+            best = sc
+            out = 1 if ib == 0 else -1
+    return out
+
+
 def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC):
     """Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5)
     and return (ok, g0_pos, g1_pos, g0_neg, g1_neg, br): end admissibility signs certified, and
@@ -974,6 +1012,13 @@ def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC):
     g1n = g1[0, 1] < 0.0
     if not (g0p or g1p):
         return False, g0p, g1p, g0n, g1n, 0
+    if (g0p and g1n) or (g0n and g1p):
+        # Ends of certified opposite admissibility: W_m is linear in t and a line meets the
+        # ellipse at most twice, so exactly one crossing lies on the arc, at every z of Z. It is
+        # a simple crossing, so the line meets the limit surface twice and the branches stay
+        # distinct; the on-arc one is continuous on Z, hence the same branch throughout. Take
+        # it from the centre values.
+        return True, g0p, g1p, g0n, g1n, _centre_branch(M)
     # at most one crossing of W_m = 0 on the arc: one branch of the line never meets t >= 0
     ex, ey, delta, c12 = _root_line(M, flag)
     if flag[0] != 0:
@@ -1099,6 +1144,10 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             kw = 1 if abs(w1m) >= abs(w2m) else 2
             topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC,
                                                         LC)
+            # which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points
+            cmask = 0
+            if kind != K.KIND_SLIDE1:
+                cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
             if topo_ok and flag[0] == 0:
                 # candidate set J covering every point of the sub-box
                 nj = 0
@@ -1152,7 +1201,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     for q in range(nj):
                         kq = jk[q]
                         A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
-                                                     flag, WC, RC, LC, kind != K.KIND_SLIDE1)
+                                                     flag, WC, RC, LC, cmask)
                         if flag[0] != 0:
                             good = False
                             break
@@ -1353,7 +1402,7 @@ def _maybe_jit():
                  "_contact", "_cross_m", "model", "_gravity_c", "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_seg_range_arg", "point_candidate", "point_cone", "_cand_dir",
-                 "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_topology",
+                 "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"):
         g[name] = jit(g[name])
 
