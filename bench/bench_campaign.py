@@ -34,7 +34,6 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--plan", type=Path, default=None)
     args = ap.parse_args()
-    sys.path.insert(0, str(ROOT))
     from rrt_inhand.experiments.campaign import CampaignConfig, read_rows, run_campaign
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-campaign-"))

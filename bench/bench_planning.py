@@ -21,12 +21,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # benchmark this checkout, not an installed copy
+from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
+from rrt_inhand.planning.multimode import MultiModePlanner
+from rrt_inhand.planning.rrt import RRTPlanner
 
-from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario  # noqa: E402
-from rrt_inhand.planning.multimode import MultiModePlanner  # noqa: E402
-from rrt_inhand.planning.rrt import RRTPlanner  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp", "m1-pivot-then-lean",
              "m2-edge-pivot-onto-table")

@@ -21,13 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path[:0] = [str(Path(__file__).resolve().parents[1]),  # this checkout, not an install
-                str(Path(__file__).resolve().parents[1] / "tests")]
-
-import rrt_inhand.execution as ex  # noqa: E402
-from rrt_inhand.execution import Setpoint, StartPose, time_parameterise  # noqa: E402
-from rrt_inhand.execution import protocol as P  # noqa: E402
-from rrt_inhand.execution.execute import wait_until  # noqa: E402
+import rrt_inhand.execution as ex
+from rrt_inhand.execution import Setpoint, StartPose, time_parameterise
+from rrt_inhand.execution import protocol as P
+from rrt_inhand.execution.execute import wait_until
 
 START = StartPose(1.5, (0.06, 0.01), (0.0, 0.06))
 

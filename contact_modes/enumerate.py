@@ -35,7 +35,7 @@ from .cones import (
     box_robust_cone,
     intersect_arcs,
     nominal_loads,
-    vertex_oracle,
+    robust_oracle,
 )
 from .cones import nominal_oracle as _nominal_oracle
 from .errors import ModeError
@@ -204,7 +204,7 @@ def _slide1_arcs(scn: Scenario, config: Config, mode: ContactMode, rng: _Slide1R
     """Per parameter point, the arc of gripper directions ``e_xy - v_h + b slide_dir`` (per rad of
     rotation) over the allowed ``b``: (lo, hi) arrays (rad), or a reason when one is empty."""
     angle, grasp, _ = config
-    orc = _nominal_oracle(scn, mode) if which == "nominal" else vertex_oracle(scn, mode)
+    orc = _nominal_oracle(scn, mode) if which == "nominal" else robust_oracle(scn, mode, "vertex")
     e, p = orc.enc, orc.params
     L = np.empty((4, 3))
     los, his = [], []
@@ -248,11 +248,11 @@ def _slide1_arcs(scn: Scenario, config: Config, mode: ContactMode, rng: _Slide1R
 def _robust_which(robust) -> str:
     if robust is False or robust is None:
         return "nominal"
-    if robust is True or robust == "vertex":
-        return "vertex"
-    if robust == "box":
-        return "box"
-    raise ValueError(f"robust must be False, True, 'vertex' or 'box', not {robust!r}")
+    if robust is True or robust == "sound":
+        return "sound"
+    if robust in ("vertex", "box"):
+        return robust
+    raise ValueError(f"robust must be False, True, 'sound', 'vertex' or 'box', not {robust!r}")
 
 
 def mode_cone(scn: Scenario, state_or_config, mode: ContactMode, tol: float = 1e-6,
@@ -261,7 +261,8 @@ def mode_cone(scn: Scenario, state_or_config, mode: ContactMode, tol: float = 1e
     breaks: empty (with the reason) when the mode is unsupported, kinematically inconsistent
     or has no admissible direction.
 
-    ``robust``: ``False`` nominal, ``True``/``"vertex"`` paper eq. 13, ``"box"`` conservative
+    ``robust``: ``False`` nominal, ``True``/``"sound"`` the whole box (default robust cone),
+    ``"vertex"`` paper eq. 13, ``"box"`` grid-and-optimiser
     (MECHANICS section 7). ``active`` may pass precomputed :func:`active_contacts`.
     """
     config = as_config(state_or_config)
@@ -282,7 +283,7 @@ def mode_cone(scn: Scenario, state_or_config, mode: ContactMode, tol: float = 1e
     if which == "box":
         res = box_robust_cone(scn, angle, grasp, mode)
     else:
-        orc = _nominal_oracle(scn, mode) if which == "nominal" else vertex_oracle(scn, mode)
+        orc = _nominal_oracle(scn, mode) if which == "nominal" else robust_oracle(scn, mode, which)
         res = orc.intersection(angle, grasp)
     if res.cone is None or not isinstance(chk, _Slide1Range) or (chk.lo == 0 and math.isinf(chk.hi)):
         return _nonzero(res)

@@ -90,13 +90,15 @@ def add_state_options(s: argparse.ArgumentParser) -> None:
                    help="in-hand grasp centre, object frame (m; default: the scenario's)")
 
 
-ROBUST_METHODS = ("vertex", "box")
-DEFAULT_ROBUST = "vertex"
+ROBUST_METHODS = ("sound", "vertex", "box")
+DEFAULT_ROBUST = "sound"
 
 
 def add_robust_method(s: argparse.ArgumentParser) -> None:
     s.add_argument("--robust-method", choices=ROBUST_METHODS, default=DEFAULT_ROBUST,
-                   help=f"how the robust cone is computed (default {DEFAULT_ROBUST})")
+                   help="robust cone: sound = the certified worst case over the whole "
+                        "uncertainty box (default); vertex = the paper's vertex rule (eq. 13, not "
+                        "sound, for comparison); box = grid plus optimiser")
 
 
 def output_path(*suffixes: str) -> Callable[[str], Path]:

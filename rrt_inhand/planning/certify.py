@@ -253,7 +253,7 @@ def _aim(scn, state: State, theta: float, common: Cone, least_slip: bool) -> flo
 
 
 def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: float =
-           math.radians(0.05), method: str | None = None) -> Plan | None:
+           math.radians(0.05), method: str | None = None, rollouts: bool = True) -> Plan | None:
     """A copy of ``plan`` whose every direction also keeps the mode open loop for the box
     vertices and ``draws`` random box points (with ``true_margin`` rad inside each true cone),
     staying inside the planning cone with the step's own margin where possible; among those
@@ -261,9 +261,11 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
     planned direction (with one); the states
     are re-integrated on the model (same rotation increments, so the same angles). ``None``
     when no direction satisfies all of them at some step or a re-integrated state leaves the
-    problem's valid set."""
+    problem's valid set. With ``rollouts=False`` it only re-aims the plan into the planning
+    cone (``method``, default the sound cone)."""
     problem = _problem(plan, method)
-    replays = [_Replay(plan, z) for _, z in rollout_points(plan.scenario, draws, seed)]
+    replays = ([_Replay(plan, z) for _, z in rollout_points(plan.scenario, draws, seed)]
+               if rollouts else [])
     least_slip = plan.scenario.task.goal_grasp is None
     scn = plan.scenario
     s0 = plan.start

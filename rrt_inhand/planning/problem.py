@@ -4,23 +4,27 @@ by any :class:`Planner`)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
 
-from contact_modes import Cone, ContactMode, Scenario, nominal_oracle, vertex_oracle
+from contact_modes import Cone, ContactMode, Scenario, nominal_oracle, robust_oracle
 from contact_modes.cones import box_robust_cone
 from contact_modes.geometry import point_in_polygon
 from contact_modes.kinematics import State, initial_state, penetration
 from rrt_inhand.formats.scenario import check_can_hold
 
 MAX_STEP = math.radians(1.0)
-ROBUST_METHODS = ("vertex", "box")
-"""How robust cones may be computed (``contact_modes``: paper eq. 13 at the vertices of the
-uncertainty box, or the conservative box cone)."""
-DEFAULT_ROBUST_METHOD = "vertex"
-"""The robust oracle every planner uses unless told otherwise (one line to switch)."""
+ROBUST_METHODS = ("sound", "vertex", "box")
+"""How robust cones may be computed (``contact_modes``): ``sound``, the certified worst case
+over the whole uncertainty box (docs/robust-cones.md); ``vertex``, the paper's eq. 13 at the
+box vertices (not sound, for comparison); ``box``, a grid plus optimiser."""
+DEFAULT_ROBUST_METHOD = "sound"
+"""The robust cone of every exported plan, of the greedy planners and of certification."""
+SEARCH_ROBUST_METHOD = "vertex"
+"""The robust oracle inside the OMPL search (thousands of queries: the sound cone costs 40-300x
+more); the search's plan is then re-aimed into the sound cone (planning.certify.harden)."""
 
 
 def robust_cone(scenario: Scenario, angle: float, grasp, mode: ContactMode,
@@ -31,8 +35,8 @@ def robust_cone(scenario: Scenario, angle: float, grasp, mode: ContactMode,
     :func:`contact_modes.enumerate.mode_cone` through :attr:`PlanningProblem.robust_arg`."""
     if method == "box":
         return box_robust_cone(scenario, angle, grasp, mode).cone
-    if method == "vertex":
-        return vertex_oracle(scenario, mode).intersection(angle, grasp).cone
+    if method in ("sound", "vertex"):
+        return robust_oracle(scenario, mode, method).intersection(angle, grasp).cone
     raise ValueError(f"robust method must be one of {ROBUST_METHODS}, not {method!r}")
 
 
@@ -41,7 +45,9 @@ class PlanningProblem:
     """What to plan: the scenario and how cones are judged.
 
     ``robust`` plans with the robust cone (default when the scenario declares uncertainty);
-    ``robust_method`` is ``"vertex"`` (paper eq. 13) or ``"box"`` (conservative);
+    ``robust_method`` (:data:`ROBUST_METHODS`, default ``"sound"``) judges exported plans;
+    ``search_method`` is the faster oracle the OMPL search may use before the plan is re-aimed
+    into the ``robust_method`` cone;
     ``step`` (rad) is the largest rotation increment of an exported step (<= 1 deg);
     ``penetration_tol`` (m) how far a non-contact vertex may sink into a surface.
     """
@@ -49,6 +55,7 @@ class PlanningProblem:
     scenario: Scenario
     robust: bool | None = None
     robust_method: str = DEFAULT_ROBUST_METHOD
+    search_method: str = SEARCH_ROBUST_METHOD
     step: float = MAX_STEP
     integrator: str = "rk2"
     penetration_tol: float = 1e-4
@@ -56,9 +63,10 @@ class PlanningProblem:
     def __post_init__(self) -> None:
         if self.robust is None:
             object.__setattr__(self, "robust", self.scenario.is_uncertain)
-        if self.robust_method not in ROBUST_METHODS:
-            raise ValueError(f"robust_method must be one of {ROBUST_METHODS}, not "
-                             f"{self.robust_method!r}")
+        for name in ("robust_method", "search_method"):
+            if getattr(self, name) not in ROBUST_METHODS:
+                raise ValueError(f"{name} must be one of {ROBUST_METHODS}, not "
+                                 f"{getattr(self, name)!r}")
         if not 0 < self.step <= MAX_STEP + 1e-12:
             raise ValueError("step must be in (0, 1 deg]")
         check_can_hold(self.scenario)  # paper assumption 3 at the task's start
@@ -74,6 +82,10 @@ class PlanningProblem:
         if not self.robust:
             return nominal_oracle(self.scenario, m).intersection(angle, grasp).cone
         return robust_cone(self.scenario, angle, grasp, m, self.robust_method)
+
+    def for_search(self) -> PlanningProblem:
+        """The same problem judged by :attr:`search_method` (the OMPL search's oracle)."""
+        return replace(self, robust_method=self.search_method)
 
     @property
     def robust_arg(self) -> bool | str:

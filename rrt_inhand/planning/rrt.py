@@ -167,6 +167,7 @@ class RRTPlanner:
                               "other way", start.angle)
         t0 = time.perf_counter()
         multi = is_multimode(problem)
+        final, problem = problem, problem.for_search()  # the search's fast oracle
         budget = max(self._slip_budget(problem, MultiModePlanner() if multi else None), 1e-4)
         deadline = time.perf_counter() + self.time_limit  # search and improvement
         model = KinoModel(problem, multi, budget, self.margin)
@@ -184,10 +185,8 @@ class RRTPlanner:
             traj = imp.trajectory
         plan = self._plan(problem, model, traj, res.stats, budget, imp,
                           time.perf_counter() - t0)
-        if self.harden and problem.robust and problem.scenario.is_uncertain:
-            # keep the mode open loop for the box vertices and random box points too
-            # (planning.certify.harden); a plan it cannot harden is kept as it is
-            plan = harden(plan) or plan
+        if final.robust and final.scenario.is_uncertain:
+            plan = self._into_final_cone(plan, final)
         search_plan = plan if imp is None else self._plan(problem, model, res.trajectory,
                                                            res.stats, budget, None, 0.0)
         if multi:
@@ -230,6 +229,19 @@ class RRTPlanner:
         if model.multi:
             plan.stats["modes"] = [seg.mode.label() for seg in plan.segments]
         return plan
+
+    def _into_final_cone(self, plan: Plan, final: PlanningProblem) -> Plan:
+        """Re-aim the search's plan into the exported robust cone (``final.robust_method``,
+        the sound cone by default) and, with ``harden``, so that it also keeps the mode open
+        loop for the box vertices and random box points (:func:`planning.certify.harden`)."""
+        method = final.robust_method
+        out = harden(plan, method=method) if self.harden else None
+        if out is None:
+            out = harden(plan, method=method, rollouts=False)
+        if out is None:
+            raise NoPlanFound(f"the search's plan leaves the {method} robust cone and cannot "
+                              "be re-aimed into it", plan.start.angle)
+        return out
 
     def _slip_budget(self, problem: PlanningProblem, multimode=None) -> float:
         """In-hand slip the plan may use (m): ``slip_factor`` times the robust greedy plan's
