@@ -29,9 +29,13 @@ def s1_hard(s1):
     return RRTPlanner(seed=0).solve(PlanningProblem(s1)).plan  # hardened by default
 
 
-def test_default_plan_is_the_hardened_search_plan(s1_rrt, s1_hard):
-    again = harden(s1_rrt)
-    assert again is not None and again.to_dict()["segments"] == s1_hard.to_dict()["segments"]
+def test_default_plan_is_hardened_and_no_harden_plan_is_only_re_aimed(s1_rrt, s1_hard):
+    assert s1_hard.stats["hardened"]["points"] == 16 + 50
+    assert s1_rrt.stats["hardened"]["points"] == 0  # only re-aimed into the sound cone
+    # both lie in the sound robust cone with the planner's margin at every planned state
+    for plan in (s1_rrt, s1_hard):
+        assert min(m.margin for m in certify(plan, draws=0).steps) >= math.radians(0.25) - 1e-9
+    assert harden(s1_rrt) is not None
 
 
 def test_scenario_at_a_box_point_gives_that_points_cone(s2):

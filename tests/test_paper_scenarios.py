@@ -86,19 +86,28 @@ def test_s1_four_vertex_cones_empty_at_90deg(s1):
 
 
 def test_s1_robust_cone_narrows_near_60(s1):
-    # MECHANICS 9: about 0.5 deg wide at the initial grasp at 60 deg
-    c = robust_motion_cone(s1, r(60))
+    # MECHANICS 9 (computed with the vertex rule): about 0.5 deg wide at the initial grasp at
+    # 60 deg; over the whole box it is narrower: the true worst case is 0.31-0.35 deg wide
+    # (tests/test_sound_cones.py computes it independently), the sound cone 0.308 deg
+    c = robust_motion_cone(s1, r(60), method="vertex")
     assert math.degrees(c.width) == pytest.approx(0.5, abs=0.1)
+    sound = robust_motion_cone(s1, r(60))
+    assert 0.26 < math.degrees(sound.width) < math.degrees(c.width)
 
 
 def test_s1_robust_greedy_plan(s1):
     # MECHANICS 9: the robust greedy plan 89 -> 60 succeeds; its cone is ~2.4 deg wide at the end
-    plan = GreedyPlanner().solve(PlanningProblem(s1))
+    # (the 2.4 deg is the vertex rule's; the sound cone there is 1.34 deg wide)
+    plan = GreedyPlanner().solve(PlanningProblem(s1, robust_method="vertex"))
     assert plan.robust
     assert math.degrees(plan.final.angle) == pytest.approx(60.0, abs=1e-9)
     assert len(plan.steps) == 29
     last = plan.steps[-1]
     assert math.degrees(last.cone[1] - last.cone[0]) == pytest.approx(2.4, abs=0.3)
+    sound = GreedyPlanner().solve(PlanningProblem(s1))
+    assert len(sound.steps) == 29 and math.degrees(sound.final.angle) == pytest.approx(60.0)
+    last = sound.steps[-1]
+    assert 1.0 < math.degrees(last.cone[1] - last.cone[0]) < 2.4
 
 
 def test_s1_low_friction_greedy_fails_at_90():
@@ -123,13 +132,15 @@ def test_s2_empty_near_zero_nonempty_from_19(s2):
 
 
 def test_s2_robust_greedy_plan_succeeds_but_only_just(s2):
-    # MECHANICS 9: succeeds with 1 deg steps; with 0.25 deg steps the state at 84.75 deg has an
-    # empty robust cone
-    plan = GreedyPlanner().solve(PlanningProblem(s2))
-    assert len(plan.steps) == 45 and math.degrees(plan.final.angle) == pytest.approx(85.0)
-    with pytest.raises(NoPlanFound) as ei:
-        GreedyPlanner().solve(PlanningProblem(s2, step=r(0.25)))
-    assert math.degrees(ei.value.blocking_angle) == pytest.approx(84.75, abs=1e-6)
+    # MECHANICS 9 (vertex rule): succeeds with 1 deg steps; with 0.25 deg steps the state at
+    # 84.75 deg has an empty robust cone. With the sound cone the 1 deg plan still succeeds and
+    # the 0.25 deg one is blocked a step earlier (84.5 deg): the whole box is stricter.
+    for method, blocked in (("vertex", 84.75), ("sound", 84.5)):
+        plan = GreedyPlanner().solve(PlanningProblem(s2, robust_method=method))
+        assert len(plan.steps) == 45 and math.degrees(plan.final.angle) == pytest.approx(85.0)
+        with pytest.raises(NoPlanFound) as ei:
+            GreedyPlanner().solve(PlanningProblem(s2, step=r(0.25), robust_method=method))
+        assert math.degrees(ei.value.blocking_angle) == pytest.approx(blocked, abs=1e-6)
 
 
 # -- S3: pivot over a box edge (paper Fig. 9) -------------------------------------------------

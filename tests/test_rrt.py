@@ -60,8 +60,10 @@ def test_plan_checked_step_by_step(plans, name):
 def test_slip_at_most_twice_the_robust_greedy_plan(plans, name):
     problem, res = plans[name]
     greedy = GreedyPlanner().solve(problem)
-    assert res.plan.total_slip() <= 2.0 * greedy.total_slip() + 1e-12
-    assert res.plan.stats["slip_budget_m"] == pytest.approx(2.0 * greedy.total_slip())
+    # the budget comes from the greedy plan with the search's oracle (the vertex rule)
+    search_greedy = GreedyPlanner().solve(problem.for_search())
+    assert res.plan.total_slip() <= 2.0 * search_greedy.total_slip() + 1e-12
+    assert res.plan.stats["slip_budget_m"] == pytest.approx(2.0 * search_greedy.total_slip())
     # margins: the RRT keeps away from the cone edges, the greedy plan sits on them
     assert res.plan.least_margin() > 0 and abs(greedy.least_margin()) < 1e-6
 
@@ -151,14 +153,20 @@ def test_default_plan_slips_at_most_1p1_greedy_with_margin(name):
     per-step least-slip plan with that margin), which the improvement converges to."""
     problem = PlanningProblem(load_scenario(name))
     greedy = GreedyPlanner().solve(problem).total_slip()
-    inset = GreedyPlanner(edge_inset=math.radians(0.25)).solve(problem).total_slip()
+    inset = GreedyPlanner(edge_inset=math.radians(0.25)).solve(problem.for_search()).total_slip()
     for seed in (0, 7):
         plan = RRTPlanner(seed=seed, harden=False).solve(problem).plan
         assert plan.total_slip() <= 1.1 * greedy
-        assert math.degrees(plan.least_margin()) >= 0.2
-        assert plan.total_slip() == pytest.approx(inset, rel=1e-4)
+        # every direction keeps min(0.25 deg, 0.49 x width) from its sound cone's edges: the
+        # sound cone of S2 is only 0.29 deg wide at 85 deg (measured least margin 0.195 deg)
+        for st in plan.steps:
+            cw = st.cone[1] - st.cone[0]
+            assert st.margin >= min(math.radians(0.25), 0.49 * cw) - 1e-9
+        assert math.degrees(plan.least_margin()) >= (0.2 if name == "s1-single-pivot" else 0.19)
+        # the search converged to the 0.25 deg inset greedy plan of the vertex rule; re-aimed
+        # into the sound cone it moves by a few tenths of a per cent
+        assert plan.total_slip() == pytest.approx(inset, rel=0.01)
         assert plan.stats["improve_converged"] is True
-        assert plan.stats["search_slip_m"] >= plan.total_slip()
         assert plan.final.angle == problem.scenario.task.goal_angle
 
 
@@ -183,7 +191,9 @@ def test_hardened_default_plan_is_certified_and_what_it_costs_in_slip(name, rati
     plan = RRTPlanner(seed=0).solve(problem).plan
     cert = certify(plan, draws=100, seed=5)
     assert cert.certified, cert.first_failure()
-    assert math.degrees(plan.least_margin()) >= 0.2
+    # measured least margin in the sound cone: 0.25 deg (S1), 0.155 deg (S2, whose sound cone
+    # is 0.29 deg wide at 85 deg)
+    assert math.degrees(plan.least_margin()) >= (0.2 if name == "s1-single-pivot" else 0.15)
     assert plan.total_slip() <= ratio * greedy
     _check_step_by_step(plan, problem)
 
@@ -228,17 +238,20 @@ def test_one_robust_oracle_for_every_planner(s1):
     from rrt_inhand.planning.problem import DEFAULT_ROBUST_METHOD, robust_cone
 
     st = initial_state(s1)
-    for method in ("vertex", "box"):
+    for method in ("sound", "vertex", "box"):
         problem = PlanningProblem(s1, robust_method=method)
         ref = robust_cone(s1, st.angle, st.grasp, st.mode, method)
         got = problem.cone(st.angle, st.grasp, st.mode)
         assert (got.lo, got.hi) == (ref.lo, ref.hi) and problem.robust_arg == method
         model = KinoModel(problem, False, 1.0, 0.0)
         assert model.cone(model.x0) == (ref.lo, ref.hi)
-    # the vertex method is paper eq. 13, computed here directly from the oracle
+    # the vertex method is paper eq. 13, computed here directly from the oracle; the default
+    # is the sound cone, the search's oracle the vertex rule
     direct = vertex_oracle(s1, st.mode).intersection(st.angle, st.grasp).cone
-    ref = robust_cone(s1, st.angle, st.grasp, st.mode)
-    assert DEFAULT_ROBUST_METHOD == "vertex" and (direct.lo, direct.hi) == (ref.lo, ref.hi)
+    ref = robust_cone(s1, st.angle, st.grasp, st.mode, "vertex")
+    assert (direct.lo, direct.hi) == (ref.lo, ref.hi)
+    assert DEFAULT_ROBUST_METHOD == "sound" and PlanningProblem(s1).for_search().robust_method \
+        == "vertex"
     assert PlanningProblem(s1, robust=False).robust_arg is False
     with pytest.raises(ValueError, match="robust_method"):
         PlanningProblem(s1, robust_method="nope")

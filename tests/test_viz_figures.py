@@ -162,7 +162,7 @@ def test_robust_wedges_are_the_vertex_cones_and_their_intersection(name, angle_d
                                                         abs=1e-9)
             else:
                 assert F.find_artists(fig, gid) == []
-    rob, nom = robust_motion_cone(scn, a), motion_cone(scn, a)
+    rob, nom = robust_motion_cone(scn, a, method="vertex"), motion_cone(scn, a)  # the figure draws eq. 13
     assert wedge(fig, "nominal-cone") == pytest.approx(nom.degrees(), abs=1e-9)
     if rob is None:
         assert F.find_artists(fig, "robust-cone") == []

@@ -253,7 +253,8 @@ def _aim(scn, state: State, theta: float, common: Cone, least_slip: bool) -> flo
 
 
 def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: float =
-           math.radians(0.05), method: str | None = None, rollouts: bool = True) -> Plan | None:
+           math.radians(0.05), method: str | None = None, rollouts: bool = True,
+           margin: float | None = None) -> Plan | None:
     """A copy of ``plan`` whose every direction also keeps the mode open loop for the box
     vertices and ``draws`` random box points (with ``true_margin`` rad inside each true cone),
     staying inside the planning cone with the step's own margin where possible; among those
@@ -262,7 +263,8 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
     are re-integrated on the model (same rotation increments, so the same angles). ``None``
     when no direction satisfies all of them at some step or a re-integrated state leaves the
     problem's valid set. With ``rollouts=False`` it only re-aims the plan into the planning
-    cone (``method``, default the sound cone)."""
+    cone (``method``, default the sound cone). ``margin`` (rad) is how far inside the planning
+    cone's edges the directions stay (default: each step's margin in its stored cone)."""
     problem = _problem(plan, method)
     replays = ([_Replay(plan, z) for _, z in rollout_points(plan.scenario, draws, seed)]
                if rollouts else [])
@@ -281,7 +283,8 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
         true_cones = [r.cone(seg_mode) for r in replays]
         if cone is None or any(c is None for c in true_cones):
             return None
-        keep = max(0.0, min(ps.margin, cone.width / 2))
+        # the planner's margin (rad; at most 0.49 of a narrow cone's width), else the step's own
+        keep = max(0.0, min(ps.margin if margin is None else margin, 0.49 * cone.width))
         common = _common([cone, *true_cones], [keep] + [true_margin] * len(true_cones))
         if common is None:
             common = _common([cone, *true_cones], [0.0] + [true_margin] * len(true_cones))

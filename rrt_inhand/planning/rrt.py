@@ -235,9 +235,9 @@ class RRTPlanner:
         the sound cone by default) and, with ``harden``, so that it also keeps the mode open
         loop for the box vertices and random box points (:func:`planning.certify.harden`)."""
         method = final.robust_method
-        out = harden(plan, method=method) if self.harden else None
+        out = harden(plan, method=method, margin=self.margin) if self.harden else None
         if out is None:
-            out = harden(plan, method=method, rollouts=False)
+            out = harden(plan, method=method, rollouts=False, margin=self.margin)
         if out is None:
             raise NoPlanFound(f"the search's plan leaves the {method} robust cone and cannot "
                               "be re-aimed into it", plan.start.angle)
