@@ -1391,7 +1391,7 @@ def sound_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snorm
 
 
 def _maybe_jit():
-    from ._jit import install  # numba, cached on disk; see contact_modes._jit for a cold cache
+    from ._jit import install  # numba, cached on disk (contact_modes._jit)
 
     install(globals(), ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc",
                  "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",

@@ -30,10 +30,18 @@ def test_cone_json_matches_interfaces_example():
     q = json.loads(out.stdout)
     assert set(q) == {"angle_deg", "grasp", "nominal", "linear", "robust"}
     assert q["angle_deg"] == 70.0 and q["grasp"] == [0.06, 0.01]
-    for key, (lo, hi) in {"nominal": (-100.33, -11.62), "linear": (-100.14, -11.62),
-                          "robust": (-96.73, -14.55)}.items():
+    for key, (lo, hi) in {"nominal": (-100.33, -11.62), "linear": (-100.14, -11.62)}.items():
         assert q[key]["feasible"] is True
         assert q[key]["cone_deg"] == pytest.approx([lo, hi], abs=0.01)
+    # the example's robust numbers are the vertex rule's; the default (sound) cone lies inside
+    # them (measured [-96.735, -14.588])
+    vert = json.loads(run("cone", "s1-single-pivot", "--angle-deg", "70", "--json",
+                          "--robust-method", "vertex").stdout)["robust"]
+    assert vert["method"] == "vertex" and vert["cone_deg"] == pytest.approx([-96.73, -14.55],
+                                                                           abs=0.01)
+    lo, hi = q["robust"]["cone_deg"]
+    assert q["robust"]["method"] == "sound"
+    assert vert["cone_deg"][0] - 1e-6 <= lo < hi <= vert["cone_deg"][1] + 1e-6
 
 
 def test_cone_defaults_and_empty_cone_is_null():
@@ -48,10 +56,15 @@ def test_cone_grasp_override_and_box_method():
     out = run("cone", "s1-single-pivot", "--angle-deg", "61", "--grasp", "0.06", "0.01",
               "--json", "--robust-method", "box")
     q = json.loads(out.stdout)
-    vert = json.loads(run("cone", "s1-single-pivot", "--angle-deg", "61", "--json").stdout)
+    vert = json.loads(run("cone", "s1-single-pivot", "--angle-deg", "61", "--json",
+                          "--robust-method", "vertex").stdout)
     lo_b, hi_b = q["robust"]["cone_deg"]
     lo_v, hi_v = vert["robust"]["cone_deg"]
-    assert lo_b > lo_v + 0.5 and hi_b <= hi_v + 1e-9  # MECHANICS 7: box is stricter at 61 deg
+    assert lo_b > lo_v + 0.5 and hi_b <= hi_v + 1e-9  # the vertex rule is 1.06 deg too wide here
+    sound = json.loads(run("cone", "s1-single-pivot", "--angle-deg", "61", "--json").stdout)
+    lo_s, hi_s = sound["robust"]["cone_deg"]
+    # true worst case [-24.650, -23.177] (tests/test_sound_cones.py): sound within 0.04 deg
+    assert -24.651 < lo_s < -24.60 and hi_s == pytest.approx(-23.177, abs=1e-3)
 
 
 def test_cone_table_is_readable():

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -45,33 +44,15 @@ def _index_files(cache: Path) -> set[str]:
     return {p.name for p in cache.rglob("*.nbi")}
 
 
-def _compilers(cache: Path) -> list[int]:
-    """PIDs of background compilers writing into ``cache`` (Linux /proc)."""
-    pids = []
-    for d in Path("/proc").glob("[0-9]*"):
-        try:
-            cmd = (d / "cmdline").read_bytes()
-            env = (d / "environ").read_bytes()
-        except OSError:
-            continue
-        if b"_jit.worker()" in cmd and f"NUMBA_CACHE_DIR={cache}".encode() + b"\0" in env:
-            pids.append(int(d.name))
-    return pids
-
-
-def test_cold_cache_announced_once_compiled_in_background_then_warm(tmp_path):
+def test_cold_cache_announced_once_then_warm(tmp_path):
     cache = tmp_path / "numba-cache"
     cold = _plan(tmp_path, "s1-single-pivot", "cold", NUMBA_CACHE_DIR=str(cache),
                  CONTACT_MODES_JIT="auto")
     assert cold.stderr.count(NOTICE) == 1
     assert "compiling mechanics kernels, first run only" in NOTICE
-    # the background compiler finishes its queue after the planning process has ended and
-    # then exits: wait for that event, bounded
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and _compilers(cache):
-        time.sleep(0.2)
-    assert not _compilers(cache)
-    assert any(n.startswith("_kernel.robust_batch") for n in _index_files(cache))
+    names = _index_files(cache)
+    assert any(n.startswith("_kernel.robust_batch") for n in names)
+    assert any(n.startswith("sound.sound_batch") for n in names)
     warm = _plan(tmp_path, "s1-single-pivot", "warm", NUMBA_CACHE_DIR=str(cache),
                  CONTACT_MODES_JIT="auto")
     assert NOTICE not in warm.stderr

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from mechanics_reference import KINDS, random_case
 from scipy.optimize import differential_evolution
 
-from contact_modes import Cone, Scenario, motion_cone
+from contact_modes import Cone, motion_cone
 from contact_modes.cones import (
     ConeOracle,
     SoundOracle,
@@ -32,6 +32,7 @@ from contact_modes.cones import (
     uncertainty_dims,
     vertex_oracle,
 )
+from rrt_inhand.formats.scenario import scenario_from_dict
 
 DEG = math.pi / 180.0
 TIGHT = 0.05 * DEG  # the sound cone may be at most this much narrower per edge (issue 11)
@@ -259,7 +260,7 @@ def random_outcomes():
         n = 0
         while n < N_RANDOM:
             d, phi = _uncertain_case(rng, kind)
-            scn = Scenario.from_dict(d)
+            scn = scenario_from_dict(d)
             vertex = robust_motion_cone(scn, phi, method="vertex")
             if vertex is None:
                 continue  # robustly infeasible at the vertices already: nothing to check
