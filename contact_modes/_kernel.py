@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
-G_ACC = 9.81
+from .constants import GRAVITY as G_ACC
+from .constants import TWO_PI
 
 # status codes (keep in sync with cones.STATUS_TEXT)
 OK = 0

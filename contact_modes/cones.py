@@ -20,12 +20,11 @@ from scipy import optimize
 
 from . import _kernel as K
 from . import sound as SB
+from .constants import TWO_PI
 from .errors import ModeError, ModelError
 from .geometry import Vec2
 from .modes import ContactMode, VertexContact
 from .scenario import Scenario
-
-TWO_PI = 2.0 * math.pi
 
 STATUS_TEXT = {
     K.OK: "feasible",

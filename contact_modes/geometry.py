@@ -11,9 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .constants import GRAVITY  # noqa: F401 - part of this module's interface
 from .errors import ModelError
-
-GRAVITY = 9.81  # m/s^2
 
 Vec2 = tuple[float, float]
 

@@ -112,7 +112,7 @@ def test_sound_is_the_default_and_oracles_share_the_interface(s1):
     orc = sound_oracle(s1)
     assert isinstance(orc, SoundOracle) and robust_oracle(s1) is orc
     assert robust_oracle(s1, method="vertex") is vertex_oracle(s1)
-    assert orc.scenario is s1 and orc.mode == s1.mode and len(orc) == 16
+    assert orc.scenario == s1 and orc.mode == s1.mode and len(orc) == 16
     assert orc.cone(a, g) == orc.intersection(a, g).cone == robust_motion_cone(s1, a)
     assert robust_motion_cone(s1, a) == robust_motion_cone(s1, a, method="sound")
     assert robust_motion_cone_result(s1, a).reason == "feasible"

@@ -30,7 +30,7 @@ from contact_modes.modes import CornerContact, VertexContact
 
 __all__ = ["StepLoads", "step_loads"]
 
-G_ACC = 9.81  # m/s^2 (MECHANICS.md section 1)
+from contact_modes.constants import GRAVITY as G_ACC
 
 
 @dataclass(frozen=True, eq=False)

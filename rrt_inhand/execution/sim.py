@@ -1,7 +1,7 @@
 """MuJoCo simulated robot: the default "hardware" the executor drives.
 
 The model is generated from the scenario (MJCF string, :func:`build_mjcf`). Conventions follow
-``MECHANICS.md``: the plane of motion is world x-y, gravity ``(0, -9.81, 0)``; the object is its
+docs/conventions.md: the plane of motion is world x-y, gravity ``(0, -9.81, 0)``; the object is its
 polygon extruded along z (``depth``), a box geom when the polygon is an axis-aligned rectangle
 (the paper's pegs) and a convex mesh otherwise, on planar joints (x, y slides and a hinge about
 z, no z motion). The gripper is a heavy gravity-compensated palm on x, y slide joints driven by
@@ -44,6 +44,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from contact_modes import Scenario
+from contact_modes.constants import GRAVITY
 from rrt_inhand.errors import RobotError, ScenarioError
 from rrt_inhand.execution.driver import (
     Limits,
@@ -265,7 +266,7 @@ def build_mjcf(scenario: Mapping | Scenario, start: StartPose,
         actuators.append(f'<position name="palm_{ax}" joint="palm_{ax}" kp="{_fmt(opt.palm_kp)}"/>')
         actuators.append(f'<velocity name="palm_v{ax}" joint="palm_{ax}" kv="{_fmt(kv)}"/>')
 
-    gravity = "0 -9.81 0" if opt.gravity else "0 0 0"
+    gravity = f"0 {-GRAVITY:g} 0" if opt.gravity else "0 0 0"
     quat = (math.cos(0.5 * start.angle), 0.0, 0.0, math.sin(0.5 * start.angle))
     return f"""<mujoco model={quoteattr('rrt-inhand:' + sc.name)}>
   <compiler angle="radian" autolimits="true"/>

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from contact_modes import Cone, ContactMode, Scenario
+from contact_modes.constants import MAX_STEP
 from contact_modes.geometry import Vec2
 from contact_modes.kinematics import Step
 from rrt_inhand.errors import PlanFormatError, ScenarioError
@@ -320,7 +321,7 @@ def plan_from_dict(d: Any) -> Plan:
     steps_all = [s for seg in segments for s in seg.steps]
     # consecutive steps are small (<= 1 deg) by the format
     angles = [s.angle for s in steps_all] + [_num("final.angle", fin["angle"])]
-    if np.any(np.abs(np.diff(angles)) > math.radians(1.0) + 1e-9):
+    if np.any(np.abs(np.diff(angles)) > MAX_STEP + 1e-9):
         raise PlanFormatError("segments: a step rotates the object by more than 1 deg "
                               "(angles must be radians)")
     segments, fin_gw = _with_gripper_world(segments, d.get("start"))

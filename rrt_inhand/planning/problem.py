@@ -3,7 +3,6 @@ by any :class:`Planner`)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -11,11 +10,11 @@ import numpy as np
 
 from contact_modes import Cone, ContactMode, Scenario, nominal_oracle, robust_oracle
 from contact_modes.cones import box_robust_cone
+from contact_modes.constants import MAX_STEP
 from contact_modes.geometry import point_in_polygon
 from contact_modes.kinematics import State, initial_state, penetration
 from rrt_inhand.formats.scenario import check_can_hold
 
-MAX_STEP = math.radians(1.0)
 ROBUST_METHODS = ("sound", "vertex", "box")
 """How robust cones may be computed (``contact_modes``): ``sound``, the certified worst case
 over the whole uncertainty box (docs/robust-cones.md); ``vertex``, the paper's eq. 13 at the

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from contact_modes.constants import DEG, TWO_PI
+
 ConeFn = Callable[[np.ndarray], Any]
 """``cone(x) -> (lo, hi) | None`` (rad), or an object with ``lo``/``hi`` attributes."""
 StepFn = Callable[[np.ndarray, float, float], tuple[np.ndarray, np.ndarray]]
@@ -22,8 +24,8 @@ PreferredFn = Callable[[np.ndarray], float]
 PLANNERS = ("rrt", "kpiece", "est")
 """Planner names accepted by :class:`PlannerOptions` (``oc.RRT``, ``oc.KPIECE1``, ``oc.EST``)."""
 
-_TWO_PI = 2.0 * math.pi
-_ONE_DEG = math.pi / 180.0
+_TWO_PI = TWO_PI
+_ONE_DEG = DEG
 
 
 # --------------------------------------------------------------------------- problem ------
