@@ -59,7 +59,7 @@ class Task:
             object.__setattr__(self, "grasp_region", (lo, hi))
 
 
-def _uncertainty_shape(key: str, n_vertices: int, surfaces: set[str], corners: set[str]) -> int:
+def uncertainty_shape(key: str, n_vertices: int, surfaces: set[str], corners: set[str]) -> int:
     """Number of components of an uncertain parameter key, or raise for an unknown key."""
     if key in ("grasp.position", "object.com"):
         return 2
@@ -116,7 +116,7 @@ class Scenario:
             self.check_mode(self.task.goal_contacts, "task.goal_contacts")
         unc = []
         for key, hw in self.uncertainty:
-            n = _uncertainty_shape(key, len(self.object.vertices), set(names), set(cnames))
+            n = uncertainty_shape(key, len(self.object.vertices), set(names), set(cnames))
             vals = tuple(float(v) for v in np.atleast_1d(np.asarray(hw, dtype=float)))
             if len(vals) != n:
                 raise ModelError(f"uncertainty.{key}", hw, f"{n} half-width(s)")

@@ -42,6 +42,7 @@ from contact_modes import (
     gravity_load_ratio,
 )
 from contact_modes.geometry import is_simple_polygon, point_in_polygon, polygon_area
+from contact_modes.scenario import uncertainty_shape
 from rrt_inhand.errors import ScenarioError
 from rrt_inhand.formats.files import MAX_NESTING, nesting_depth, read_text_file
 
@@ -382,31 +383,16 @@ def _uncertainty(d: object, n_vertices: int, surfaces: set[str], corners: set[st
 
 def _uncertainty_shape(p: str, key: str, n_vertices: int, surfaces: set[str],
                        corners: set[str]) -> int:
-    """Number of components of an uncertain parameter ``key``, or raise for an unknown key."""
-    if key in ("grasp.position", "object.com"):
-        return 2
-    if key in ("object.mass", "grasp.friction", "grasp.force"):
-        return 1
-    parts = key.split(".")
-    if len(parts) == 3 and parts[:2] == ["object", "vertices"]:
-        if parts[2].isdigit() and int(parts[2]) < n_vertices:
-            return 2
-        raise ScenarioError(p, parts[2], f"a vertex index < {n_vertices}")
-    if len(parts) == 3 and parts[0] == "surfaces" and parts[2] == "friction":
-        if parts[1] in surfaces:
-            return 1
-        raise ScenarioError(p, parts[1], f"a surface name in {sorted(surfaces)}")
-    if len(parts) == 3 and parts[0] == "corners" and parts[2] == "friction":
-        if parts[1] in corners:
-            return 1
-        raise ScenarioError(p, parts[1], f"a corner name in {sorted(corners)}")
-    known = ["grasp.position", "object.com", "object.mass", "grasp.friction", "grasp.force"]
-    close = difflib.get_close_matches(key, known, n=1, cutoff=0.7)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise ScenarioError(p, "(unknown key)",
-                        "one of grasp.position, object.com, object.mass, grasp.friction, "
-                        f"grasp.force, object.vertices.K, surfaces.NAME.friction, "
-                        f"corners.NAME.friction{hint}")
+    """Number of components of an uncertain parameter ``key`` (the mechanics' rule), or a
+    ScenarioError naming ``p``, with "did you mean" for an unknown key close to a known one."""
+    try:
+        return uncertainty_shape(key, n_vertices, surfaces, corners)
+    except ModelError as exc:
+        known = ["grasp.position", "object.com", "object.mass", "grasp.friction", "grasp.force"]
+        close = difflib.get_close_matches(key, known, n=1, cutoff=0.7)
+        hint = f"; did you mean {close[0]!r}?" if close and exc.value == key else ""
+        raise ScenarioError(p, "(unknown key)" if exc.value == key else exc.value,
+                            exc.expected + hint) from None
 
 
 # ------------------------------------------------------------------------------------------
