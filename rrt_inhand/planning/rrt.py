@@ -187,6 +187,7 @@ class RRTPlanner:
                           time.perf_counter() - t0)
         if final.robust and final.scenario.is_uncertain:
             plan = self._into_final_cone(plan, final)
+            plan.stats["planning_time_s"] = time.perf_counter() - t0  # the re-aim included
         search_plan = plan if imp is None else self._plan(problem, model, res.trajectory,
                                                            res.stats, budget, None, 0.0)
         if multi:
