@@ -52,33 +52,30 @@ def build_parser() -> Parser:
     return p
 
 
+# errors raised on purpose: (class, what the one line starts with, exit code); first match wins
+_ERRORS = (
+    ((ScenarioError, PlanFormatError, UsageError), "error", EXIT_INPUT),
+    ((NotCertified,), "not certified", EXIT_NOT_CERTIFIED),
+    ((ModeBroken,), "contact mode broken", EXIT_MODE_BROKEN),
+    ((TaskMissed,), "task missed", EXIT_TASK_MISSED),
+    ((RobotError,), "robot fault", EXIT_ROBOT),
+    ((RrtInhandError, OSError), "error", EXIT_INPUT),
+)
+
+
 def _report(exc: BaseException) -> int:
     """One line on stderr for an error raised on purpose, and its exit code."""
     from contact_modes.errors import ContactModesError  # loaded already if it was raised
 
-    if isinstance(exc, ScenarioError | PlanFormatError | UsageError):
-        print(f"rrt-inhand: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
     if isinstance(exc, NoPlanFound):
         where = (f" (blocked at {math.degrees(exc.blocking_angle):.2f} deg)"
                  if exc.blocking_angle is not None else "")
         print(f"rrt-inhand: no plan: {exc}{where}", file=sys.stderr)
         return EXIT_NO_PLAN
-    if isinstance(exc, NotCertified):
-        print(f"rrt-inhand: not certified: {exc}", file=sys.stderr)
-        return EXIT_NOT_CERTIFIED
-    if isinstance(exc, ModeBroken):
-        print(f"rrt-inhand: contact mode broken: {exc}", file=sys.stderr)
-        return EXIT_MODE_BROKEN
-    if isinstance(exc, TaskMissed):
-        print(f"rrt-inhand: task missed: {exc}", file=sys.stderr)
-        return EXIT_TASK_MISSED
-    if isinstance(exc, RobotError):
-        print(f"rrt-inhand: robot fault: {exc}", file=sys.stderr)
-        return EXIT_ROBOT
-    if isinstance(exc, RrtInhandError | ContactModesError | OSError):
-        print(f"rrt-inhand: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+    for kinds, what, code in (*_ERRORS, ((ContactModesError,), "error", EXIT_INPUT)):
+        if isinstance(exc, kinds):
+            print(f"rrt-inhand: {what}: {exc}", file=sys.stderr)
+            return code
     raise exc
 
 

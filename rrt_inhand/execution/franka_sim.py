@@ -39,7 +39,7 @@ from rrt_inhand.errors import RobotError, ScenarioError
 from rrt_inhand.execution.driver import StartPose
 from rrt_inhand.execution.franka import OBS_PORT, TaskFrame
 from rrt_inhand.execution.inputs import as_scenario, rot
-from rrt_inhand.execution.sim import _nearest_face, _polygon_inertia
+from rrt_inhand.execution.sim import _nearest_face, _polygon_inertia, object_contacts
 
 __all__ = ["FR3Kinematics", "FrankaSimOptions", "FrankaSimServer", "serve", "start_pose_from_scenario"]
 
@@ -359,12 +359,7 @@ class FrankaSimServer:
         m, d = self.sim.model, self.sim.data
         env, pads = 0.0, [0.0, 0.0]
         f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._obj_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == self._obj_geom else g1
+        for i, other, _ in object_contacts(d, self._obj_geom):
             if other in self._env_geoms:
                 mujoco.mj_contactForce(m, d, i, f6)
                 env += float(f6[0])

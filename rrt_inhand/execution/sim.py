@@ -431,23 +431,15 @@ class SimWorld:
         mj, m, d = self._mj, self.model, self.data
         out: dict[str, np.ndarray] = {}
         f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._obj_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == self._obj_geom else g1
+        for i, other, obj_is_geom2 in object_contacts(d, self._obj_geom):
             if other not in self._env_geoms:
                 continue
             mj.mj_contactForce(m, d, i, f6)
-            frame = np.asarray(c.frame).reshape(3, 3)
-            f_world = frame.T @ f6[:3]  # force on geom2 from geom1... sign fixed below
+            frame = np.asarray(d.contact[i].frame).reshape(3, 3)
             # mj_contactForce gives the force geom1 exerts on geom2 along the frame axes, the
-            # normal pointing from geom1 to geom2.
-            if g2 == self._obj_geom:
-                f_on_obj = f_world
-            else:
-                f_on_obj = -f_world
+            # normal pointing from geom1 to geom2
+            f_world = frame.T @ f6[:3]
+            f_on_obj = f_world if obj_is_geom2 else -f_world
             name = self._env_geoms[other]
             out[name] = out.get(name, np.zeros(2)) + f_on_obj[:2]
         return out
@@ -457,10 +449,8 @@ class SimWorld:
         mj, m, d = self._mj, self.model, self.data
         total = 0.0
         f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._obj_geom in (g1, g2) and (g1 in self._env_geoms or g2 in self._env_geoms):
+        for i, other, _ in object_contacts(d, self._obj_geom):
+            if other in self._env_geoms:
                 mj.mj_contactForce(m, d, i, f6)
                 total += float(f6[0])
         return total
@@ -475,6 +465,18 @@ class SimWorld:
                 mj.mj_contactForce(m, d, i, f6)
                 out.append(float(f6[0]))
         return out
+
+
+def object_contacts(data, obj_geom: int):
+    """``(contact index, the other geom id, whether the object is geom2)`` for every active
+    contact of the geom ``obj_geom`` (MuJoCo ``data``)."""
+    for i in range(data.ncon):
+        c = data.contact[i]
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 == obj_geom:
+            yield i, g2, False
+        elif g2 == obj_geom:
+            yield i, g1, True
 
 
 class SimDriver:
