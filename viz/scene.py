@@ -25,6 +25,7 @@ import numpy as np
 import umsgpack
 
 from contact_modes import Scenario
+from contact_modes.geometry import rot
 from rrt_inhand.errors import ScenarioError
 from rrt_inhand.formats.scenario import scenario_from_dict
 
@@ -242,10 +243,7 @@ class Scene:
 # Geometry (pure numpy)
 
 
-def rot2(phi: float) -> np.ndarray:
-    """The planar rotation R(phi) (phi in rad, counter-clockwise)."""
-    c, s = math.cos(phi), math.sin(phi)
-    return np.array([[c, -s], [s, c]])
+rot2 = rot  # the planar rotation R(phi) (rad, counter-clockwise), contact_modes.geometry
 
 
 def pose_matrix(angle: float, p_world: np.ndarray, z: float = 0.0) -> np.ndarray:

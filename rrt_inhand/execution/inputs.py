@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from contact_modes import CornerContact, Scenario, VertexContact
+from contact_modes.geometry import rot
 from rrt_inhand.errors import ScenarioError
 from rrt_inhand.formats.plan import Plan, plan_from_dict
 from rrt_inhand.formats.scenario import scenario_from_dict
@@ -28,12 +29,6 @@ __all__ = [
     "check_true_values",
     "rot",
 ]
-
-
-def rot(angle: float) -> np.ndarray:
-    """The planar rotation ``R(angle)`` (2, 2), angle in rad, counter-clockwise positive."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s], [s, c]])
 
 
 def as_scenario(scenario: Mapping | Scenario) -> Scenario:

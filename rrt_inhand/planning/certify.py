@@ -25,6 +25,7 @@ import numpy as np
 
 from contact_modes import Cone, ContactMode, ModeError, intersect_arcs, motion_cone, wrap_angle
 from contact_modes.cones import box_vertices
+from contact_modes.geometry import rot
 from contact_modes.kinematics import State, Step, arc_solver, solve_origin, step
 from contact_modes.uncertainty import box_dims, scenario_at
 from rrt_inhand.formats.plan import Plan
@@ -273,7 +274,7 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
     s0 = plan.start
     mode0 = plan.segments[0].mode
     state = State(s0.angle, s0.grasp, tuple(np.asarray(s0.gripper_world)
-                                            - _rot(s0.angle) @ np.asarray(s0.grasp)), mode0)
+                                            - rot(s0.angle) @ np.asarray(s0.grasp)), mode0)
     out: list[tuple[Step, Cone]] = []
     flat = [(seg.mode, s) for seg in plan.segments for s in seg.steps]
     for (seg_mode, ps), (_, _, theta, _, h) in zip(flat, _steps(plan), strict=True):
@@ -309,11 +310,6 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
     stats["hardened"] = {"points": len(replays), "seed": seed,
                          "true_margin_deg": math.degrees(true_margin)}
     return Plan.from_steps(scn, plan.robust, out, stats)
-
-
-def _rot(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s], [s, c]])
 
 
 PLAN_DRAWS = 32  # random box points `plan` rolls out (after the vertices) for stats.certified
