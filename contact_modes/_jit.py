@@ -1,18 +1,19 @@
-"""Numba JIT for the mechanics kernels (:mod:`contact_modes._kernel`, :mod:`contact_modes.sound`).
+"""Which backend runs the mechanics kernels (:mod:`contact_modes._kernel`,
+:mod:`contact_modes.sound`): the compiled C library, numba, or plain Python.
 
-Compiled kernels are cached on disk (numba ``cache=True``: ``__pycache__`` beside the source, or
-numba's user cache dir when that is read-only), so they compile once per install; numba compiles
-each kernel on its first call.
+``CONTACT_MODES_JIT`` chooses:
 
-``CONTACT_MODES_JIT`` chooses: ``now`` (the library default: numba's own way, silent),
-``auto`` (what the ``rrt-inhand`` command line sets: the same, but a cold cache is announced
-once on stderr, "compiling mechanics kernels, first run only", since the first run after an
-install then spends about a minute compiling), ``off`` (never compile: pure Python, the same
-results, slower; ``tests/test_cold_start.py``).
+- ``native`` (the default): the C ports built by ``pip install`` (:mod:`contact_modes.native`).
+  Nothing compiles at run time. When this install has no built library (a build without a C
+  compiler), numba runs instead, as with ``numba``.
+- ``auto``: what the ``rrt-inhand`` command line sets: as ``native``, but when numba has to
+  compile (no library, cold numba cache) that is announced once on stderr, "compiling mechanics
+  kernels, first run only", since it then takes about two minutes.
+- ``numba`` (or ``now``): numba's JIT, cached on disk (``__pycache__`` beside the source, or
+  numba's user cache dir when that is read-only), compiled on the first call.
+- ``off``: never compile: pure Python, the same results, much slower.
 
-A background compiler (pure-Python kernels while another process compiles) was tried: the sound
-cone's kernels call the other kernels, so they cannot compile until those are compiled, and the
-pure-Python sound cone costs up to 12 s for one S2 state. So the cold cache compiles in process.
+All three give the same bits (``tests/test_native.py``, ``tests/test_cold_start.py``).
 """
 
 from __future__ import annotations
@@ -23,18 +24,51 @@ import sys
 ENV = "CONTACT_MODES_JIT"
 NOTICE = ("contact_modes: compiling mechanics kernels, first run only (about a minute; they are "
           "cached on disk for the next runs)")
+MODES = ("native", "auto", "numba", "now", "off")
 _ANNOUNCED = [False]
+_BACKEND: list[str] = []
 
 
-def install(g: dict, names: tuple[str, ...]) -> None:
-    """Replace the functions ``names`` in the module namespace ``g`` by their numba versions."""
+def backend() -> str:
+    """The backend of this process: ``"native"``, ``"numba"`` or ``"python"`` (chosen once)."""
+    if not _BACKEND:
+        mode = os.environ.get(ENV, "native")
+        if mode not in MODES:
+            raise ValueError(f"{ENV}={mode!r}: expected one of {', '.join(MODES)}")
+        chosen = "python"
+        if mode in ("native", "auto"):
+            from . import native
+
+            if native.available(sound=True):
+                chosen = "native"
+        if chosen == "python" and mode != "off" and _numba_importable():
+            chosen = "numba"
+        _BACKEND.append(chosen)
+    return _BACKEND[0]
+
+
+def _numba_importable() -> bool:
     try:
-        import numba
-    except ImportError:  # pure-Python fallback: same results, slower
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def install(g: dict, names: tuple[str, ...], native_names: tuple[str, ...]) -> None:
+    """Replace the kernels in the module namespace ``g``: ``native_names`` by the C library's
+    wrappers, or all of ``names`` by their numba versions, as :func:`backend` says."""
+    chosen = backend()
+    if chosen == "python":
         return
-    mode = os.environ.get(ENV, "now")
-    if mode == "off":
+    if chosen == "native":
+        from . import native
+
+        g.update({name: getattr(native, name) for name in native_names})
         return
+    import numba
+
+    mode = os.environ.get(ENV, "native")
     jit = numba.njit(cache=True, fastmath=False)
     compiled = {name: jit(g[name]) for name in names}
     # kernels called only from other kernels have no cache entry of their own: the cache is

@@ -479,11 +479,13 @@ def robust_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snor
 
 
 def _maybe_jit():
-    from ._jit import install  # numba, cached on disk; a cold cache compiles in the background
+    from ._jit import install  # the C library, or numba (cached on disk), or plain Python
+    from .native import KERNEL_WRAPPERS
 
     install(globals(), ("_wrap", "_mod2pi", "_trig_roots", "contact_geometry", "loads", "arc_setup",
                         "direction_ellipse", "_seg_range", "admissible_pieces", "cone_from_loads",
-                        "cone_slide1", "cones_batch", "intersect_batch", "robust_batch"))
+                        "cone_slide1", "cones_batch", "intersect_batch", "robust_batch"),
+            KERNEL_WRAPPERS)
 
 
 _maybe_jit()

@@ -19,7 +19,9 @@ import numpy as np
 from scipy import optimize
 
 from . import _kernel as K
+from . import native
 from . import sound as SB
+from ._jit import backend
 from .constants import TWO_PI
 from .errors import ModeError, ModelError
 from .geometry import Vec2
@@ -267,6 +269,7 @@ class ConeOracle:
         self._args = (e.omega, e.kind, e.ctype, e.cidx, e.eidx, e.along, e.slide, e.snormal,
                       p.grasp_off, p.com, p.mass, p.verts, p.surf_mu, p.corner_mu, p.tau,
                       self._lo, self._hi, self._st)
+        self._robust = _bind_robust(self._args)
 
     def __len__(self) -> int:
         return len(self.params)
@@ -278,17 +281,29 @@ class ConeOracle:
 
     def intersection(self, angle: float, grasp: Vec2) -> ConeResult:
         """Intersection of the per-point cones (paper eq. 13), with the reason when empty."""
-        lo, hi, st, split = K.robust_batch(float(angle), float(grasp[0]), float(grasp[1]),
-                                           *self._args)
+        lo, hi, st, split = self._robust(float(angle), float(grasp[0]), float(grasp[1]))
         if st != K.OK:
             return ConeResult(None, STATUS_TEXT[st])
         return ConeResult(Cone(lo, hi, split), STATUS_TEXT[K.SPLIT if split else K.OK])
 
     def cone(self, angle: float, grasp: Vec2) -> Cone | None:
         """The intersection cone only (``None`` when empty): the planners' hot path."""
-        lo, hi, st, split = K.robust_batch(float(angle), float(grasp[0]), float(grasp[1]),
-                                           *self._args)
+        lo, hi, st, split = self._robust(float(angle), float(grasp[0]), float(grasp[1]))
         return Cone(lo, hi, split) if st == K.OK else None
+
+
+def _bind_robust(args: tuple):
+    """``robust_batch`` with the oracle's arrays bound: ``f(angle, gx, gy)``."""
+    if backend() == "native":
+        return native.Prepared(args).robust_batch
+    return lambda phi, gx, gy: K.robust_batch(phi, gx, gy, *args)
+
+
+def _bind_sound(args: tuple, extra: tuple):
+    """``sound_batch`` with the oracle's arrays bound: ``f(angle, gx, gy)``."""
+    if backend() == "native":
+        return native.Prepared(args, extra).sound_batch
+    return lambda phi, gx, gy: SB.sound_batch(phi, gx, gy, *args, *extra)
 
 
 def intersect_arcs(lo: np.ndarray, hi: np.ndarray) -> tuple[float, float] | None:
@@ -389,13 +404,13 @@ class SoundOracle:
         self.stats = np.zeros(4, dtype=np.int64)  # boxes, interval evaluations, pruned, gave up
         self._extra = (float(scn.grasp.fingers), float(scn.grasp.kappa), base0, bdim, bhw,
                        nv, ns, nc, len(uncertainty_dims(scn)), self.tol, self.budget, self.stats)
+        self._sound = _bind_sound(self.vertices._args, self._extra)
 
     def __len__(self) -> int:
         return len(self.vertices)
 
     def _run(self, angle: float, grasp: Vec2):
-        return SB.sound_batch(float(angle), float(grasp[0]), float(grasp[1]),
-                              *self.vertices._args, *self._extra)
+        return self._sound(float(angle), float(grasp[0]), float(grasp[1]))
 
     def intersection(self, angle: float, grasp: Vec2) -> ConeResult:
         """The sound robust cone with the reason when it is empty."""

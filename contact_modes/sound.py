@@ -1391,7 +1391,8 @@ def sound_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snorm
 
 
 def _maybe_jit():
-    from ._jit import install  # numba, cached on disk (contact_modes._jit)
+    from ._jit import install  # the C library, or numba (cached on disk), or plain Python
+    from .native import SOUND_WRAPPERS
 
     install(globals(), ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc",
                  "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
@@ -1399,7 +1400,7 @@ def _maybe_jit():
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_seg_range_arg", "point_candidate", "point_cone", "_cand_dir",
                  "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_centre_branch", "_topology",
-                 "line_search", "edge_bound", "sound_batch"))
+                 "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)
 
 
 _maybe_jit()

@@ -24,6 +24,12 @@
 #define K_KIND_SLIDE2 2
 #define K_KIND_SLIDE1 3
 
+/* Python's min(a, b) / max(a, b) for two floats: the first argument unless the second is
+ * strictly smaller / larger (so ties and NaN behave as in the Python source) */
+#define PYMIN(a, b) ((b) < (a) ? (b) : (a))
+#define PYMAX(a, b) ((b) > (a) ? (b) : (a))
+
+#define K_PI 3.141592653589793         /* math.pi (-std=c99 has no M_PI) */
 #define K_TWO_PI 6.283185307179586      /* contact_modes.constants.TWO_PI = 2 * math.pi */
 #define K_G_ACC 9.81                    /* contact_modes.constants.GRAVITY (check the value) */
 
