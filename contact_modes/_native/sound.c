@@ -1,0 +1,1839 @@
+/* Sound robust motion cones: the C port of contact_modes/sound.py (docs/robust-cones.md). Each
+ * edge's worst case over the WHOLE uncertainty box, certified by branch and bound with interval
+ * forward-mode derivatives of the closed forms.
+ *
+ * Every function mirrors the Python function of the same name, operation for operation and in
+ * the same order, so that results are the same bits as the numba kernels (built with
+ * -ffp-contract=off, no -ffast-math). See kernel.h for the contract (k_sound_batch).
+ *
+ * Notation (MECHANICS.md 3-5): box coordinates z in [-1, 1]^D; per point the cone is
+ * [lo(z), hi(z)]. The lower edge's worst case is max_z lo(z), the upper edge's min_z hi(z); we
+ * bound f(z) = lo(z) (side 0) and f(z) = -hi(z) (side 1) from above.
+ *
+ * Interval "duals" are arrays of shape (D + 2, 2): row 0 encloses the value over a sub-box, rows
+ * 1..D enclose the partial derivatives with respect to the sub-box's local coordinates
+ * u = (z - centre) / radius in [-1, 1], row D + 1 holds the exact value at the centre ([:, 0]
+ * lower, [:, 1] upper bound). After each nonlinear operation the value enclosure is intersected
+ * with the mean value form centre value + sum_i [-1, 1] max |d/du_i|. There is no directed
+ * rounding (docs/robust-cones.md, assumption A1).
+ *
+ * Here a dual is a fixed-size struct (no allocation in the hot path) of NMAX rows of which the
+ * first n = D + 2 are used; n is passed explicitly.
+ */
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "kernel.h"
+
+#ifndef PYMIN
+/* Python's min(a, b) / max(a, b) for two floats (numba's too): the first argument unless the
+ * second is strictly smaller / larger, so ties and NaN behave as in the Python source */
+#define PYMIN(a, b) ((b) < (a) ? (b) : (a))
+#define PYMAX(a, b) ((b) > (a) ? (b) : (a))
+#endif
+
+/* caps of the scenario validator (rrt_inhand/formats/scenario.py) */
+#define MAX_UNCERTAIN_DIMS 10   /* MAX_UNCERTAIN_DIMS */
+#define MAX_VERTICES 64         /* MAX_VERTICES: polygon vertices */
+#define MAX_SURFACES 32         /* MAX_SURFACES */
+#define MAX_CORNERS 32          /* MAX_CORNERS */
+#define NMAX (MAX_UNCERTAIN_DIMS + 2)                     /* rows of a dual */
+#define NB_MAX (7 + 2 * MAX_VERTICES + MAX_SURFACES + MAX_CORNERS)  /* base parameters */
+#define NBOX_MAX (1 << MAX_UNCERTAIN_DIMS)               /* box vertices */
+
+/* candidate edge kinds (MECHANICS 5) */
+#define C_END0 0     /* psi = 0 arc end (also W* of one sliding contact) */
+#define C_END1 1     /* psi = pi/2 arc end */
+#define C_ROOT 2     /* W_m = 0 point of the arc (direction -W_xy) */
+#define C_TAN 3      /* interior extreme at a fixed psi (stationary along the arc) */
+#define C_SLIDE 4    /* slide * t edge of one sliding contact */
+#define C_NONE (-1)
+
+/* results of the certified search */
+#define R_OK 0
+#define R_EMPTY 1        /* an evaluated box point has an empty (or split) cone: the robust cone is empty */
+#define R_UNCERTIFIED 2  /* the search ran out of its box budget: returned empty, to stay sound */
+
+/* slots of the model array */
+#define S_G 0      /* 0..2 G */
+#define S_W1 3     /* 3..5 w1 */
+#define S_W2 6     /* 6..8 w2 */
+#define S_E 9      /* 9..10 e_xy (e_om = omega) */
+#define S_IF 11    /* 1 / F^2 (so 1/tau1 = S_IF, 1/tau3 = S_IF / kappa^2) */
+#define S_VT 12    /* 12..13 slide-signed tangential EMS velocities (two sliding contacts) */
+#define S_T 14     /* 14..15 slide * t (one sliding contact) */
+#define NSLOT 16
+
+#define SB_PI 3.141592653589793  /* math.pi */
+
+typedef struct {
+    double v[NMAX][2];
+} dual;
+
+/* Duals are copied whole while only their first n rows are set: the copies of the unused rows
+ * are harmless, so the warning about them is off. */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
+/* ------------------------------------------------------------------------------------------
+ * interval arithmetic (no directed rounding: see docs/robust-cones.md, "floating point")
+ * ------------------------------------------------------------------------------------------ */
+
+static inline void _imul(double alo, double ahi, double blo, double bhi, double *lo, double *hi)
+{
+    double p1 = alo * blo;
+    double p2 = alo * bhi;
+    double p3 = ahi * blo;
+    double p4 = ahi * bhi;
+    double m1 = PYMIN(p1, p2), m2 = PYMIN(p3, p4);
+    double x1 = PYMAX(p1, p2), x2 = PYMAX(p3, p4);
+    *lo = PYMIN(m1, m2);
+    *hi = PYMAX(x1, x2);
+}
+
+/* Intersect the value enclosure with the mean value form c + sum_i g_i u_i, |u_i| <= 1. */
+static inline void _tighten(dual *out, int n)
+{
+    double sm = 0.0;
+    for (int i = 1; i < n - 1; i++) {
+        double a0 = fabs(out->v[i][0]), a1 = fabs(out->v[i][1]);
+        sm += PYMAX(a0, a1);
+    }
+    double c = out->v[n - 1][0];
+    if (c - sm > out->v[0][0])
+        out->v[0][0] = c - sm;
+    if (c + sm < out->v[0][1])
+        out->v[0][1] = c + sm;
+}
+
+static inline dual d_const(double c, int n)
+{
+    dual out;
+    for (int i = 0; i < n; i++) {
+        out.v[i][0] = 0.0;
+        out.v[i][1] = 0.0;
+    }
+    out.v[0][0] = c;
+    out.v[0][1] = c;
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    return out;
+}
+
+static inline dual d_add(dual a, dual b, int n)
+{
+    dual out;
+    for (int i = 0; i < n; i++) {
+        out.v[i][0] = a.v[i][0] + b.v[i][0];
+        out.v[i][1] = a.v[i][1] + b.v[i][1];
+    }
+    return out;
+}
+
+static inline dual d_sub(dual a, dual b, int n)
+{
+    dual out;
+    for (int i = 0; i < n; i++) {
+        out.v[i][0] = a.v[i][0] - b.v[i][1];
+        out.v[i][1] = a.v[i][1] - b.v[i][0];
+    }
+    double c = a.v[n - 1][0] - b.v[n - 1][0];
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    return out;
+}
+
+static inline dual d_scale(dual a, double k, int n)
+{
+    dual out;
+    if (k >= 0.0) {
+        for (int i = 0; i < n; i++) {
+            out.v[i][0] = a.v[i][0] * k;
+            out.v[i][1] = a.v[i][1] * k;
+        }
+    } else {
+        for (int i = 0; i < n; i++) {
+            out.v[i][0] = a.v[i][1] * k;
+            out.v[i][1] = a.v[i][0] * k;
+        }
+    }
+    double c = a.v[n - 1][0] * k;
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    return out;
+}
+
+static inline dual d_addc(dual a, double c, int n)
+{
+    dual out = a;
+    out.v[0][0] += c;
+    out.v[0][1] += c;
+    out.v[n - 1][0] += c;
+    out.v[n - 1][1] += c;
+    return out;
+}
+
+static dual d_mul(dual a, dual b, int n)
+{
+    dual out;
+    double lo, hi;
+    _imul(a.v[0][0], a.v[0][1], b.v[0][0], b.v[0][1], &lo, &hi);
+    out.v[0][0] = lo;
+    out.v[0][1] = hi;
+    for (int i = 1; i < n - 1; i++) {
+        double l1, h1, l2, h2;
+        _imul(a.v[0][0], a.v[0][1], b.v[i][0], b.v[i][1], &l1, &h1);
+        _imul(a.v[i][0], a.v[i][1], b.v[0][0], b.v[0][1], &l2, &h2);
+        out.v[i][0] = l1 + l2;
+        out.v[i][1] = h1 + h2;
+    }
+    double c = a.v[n - 1][0] * b.v[n - 1][0];
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    _tighten(&out, n);
+    return out;
+}
+
+static inline void _isq(double lo, double hi, double *rlo, double *rhi)
+{
+    if (lo >= 0.0) {
+        *rlo = lo * lo;
+        *rhi = hi * hi;
+        return;
+    }
+    if (hi <= 0.0) {
+        *rlo = hi * hi;
+        *rhi = lo * lo;
+        return;
+    }
+    *rlo = 0.0;
+    double l2 = lo * lo, h2 = hi * hi;
+    *rhi = PYMAX(l2, h2);
+}
+
+static dual d_sq(dual a, int n)
+{
+    dual out;
+    double lo, hi;
+    _isq(a.v[0][0], a.v[0][1], &lo, &hi);
+    out.v[0][0] = lo;
+    out.v[0][1] = hi;
+    for (int i = 1; i < n - 1; i++) {
+        double l1, h1;
+        _imul(a.v[0][0], a.v[0][1], a.v[i][0], a.v[i][1], &l1, &h1);
+        out.v[i][0] = 2.0 * l1;
+        out.v[i][1] = 2.0 * h1;
+    }
+    double c = a.v[n - 1][0] * a.v[n - 1][0];
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    _tighten(&out, n);
+    return out;
+}
+
+static dual d_recip(dual a, int n, int *flag)
+{
+    dual out;
+    double lo = a.v[0][0];
+    double hi = a.v[0][1];
+    if (!(lo > 0.0 || hi < 0.0)) {
+        *flag = 1;
+        return d_const(1.0, n);
+    }
+    out.v[0][0] = 1.0 / hi;
+    out.v[0][1] = 1.0 / lo;
+    double q2lo, q2hi;
+    _isq(out.v[0][0], out.v[0][1], &q2lo, &q2hi);  /* 1 / v^2 */
+    for (int i = 1; i < n - 1; i++) {
+        double l1, h1;
+        _imul(a.v[i][0], a.v[i][1], q2lo, q2hi, &l1, &h1);
+        out.v[i][0] = -h1;
+        out.v[i][1] = -l1;
+    }
+    double c = 1.0 / a.v[n - 1][0];
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    _tighten(&out, n);
+    return out;
+}
+
+static inline dual d_div(dual a, dual b, int n, int *flag)
+{
+    return d_mul(a, d_recip(b, n, flag), n);
+}
+
+static dual d_sqrt(dual a, int n, int *flag)
+{
+    dual out;
+    double lo = a.v[0][0];
+    double hi = a.v[0][1];
+    if (!(lo > 0.0)) {
+        *flag = 1;
+        return d_const(1.0, n);
+    }
+    out.v[0][0] = sqrt(lo);
+    out.v[0][1] = sqrt(hi);
+    double klo = 0.5 / out.v[0][1];
+    double khi = 0.5 / out.v[0][0];
+    for (int i = 1; i < n - 1; i++) {
+        double l1, h1;
+        _imul(a.v[i][0], a.v[i][1], klo, khi, &l1, &h1);
+        out.v[i][0] = l1;
+        out.v[i][1] = h1;
+    }
+    double c = sqrt(a.v[n - 1][0]);
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    _tighten(&out, n);
+    return out;
+}
+
+static dual d_atan(dual a, int n)
+{
+    dual out;
+    out.v[0][0] = atan(a.v[0][0]);
+    out.v[0][1] = atan(a.v[0][1]);
+    double s2lo, s2hi;
+    _isq(a.v[0][0], a.v[0][1], &s2lo, &s2hi);
+    double klo = 1.0 / (1.0 + s2hi);
+    double khi = 1.0 / (1.0 + s2lo);
+    for (int i = 1; i < n - 1; i++) {
+        double l1, h1;
+        _imul(a.v[i][0], a.v[i][1], klo, khi, &l1, &h1);
+        out.v[i][0] = l1;
+        out.v[i][1] = h1;
+    }
+    double c = atan(a.v[n - 1][0]);
+    out.v[n - 1][0] = c;
+    out.v[n - 1][1] = c;
+    _tighten(&out, n);
+    return out;
+}
+
+/* Intersection of two enclosures of the same function. */
+static inline dual d_meet(dual a, dual b, int n)
+{
+    dual out = a;
+    for (int i = 0; i < n; i++) {
+        out.v[i][0] = PYMAX(a.v[i][0], b.v[i][0]);
+        out.v[i][1] = PYMIN(a.v[i][1], b.v[i][1]);
+    }
+    return out;
+}
+
+/* ------------------------------------------------------------------------------------------
+ * the model (MECHANICS 3-4) in interval duals over a sub-box
+ * ------------------------------------------------------------------------------------------ */
+
+/* Base parameter k over the sub-box: nominal + half-width * z of its dimension. Derivatives are
+ * with respect to the local coordinates u = (z - centre) / radius in [-1, 1]. */
+static dual _bvar(int64_t k, const k_sound *sp, const double *zlo, const double *zhi, int n)
+{
+    dual out;
+    for (int i = 0; i < n; i++) {
+        out.v[i][0] = 0.0;
+        out.v[i][1] = 0.0;
+    }
+    const double *base0 = sp->base0, *bhw = sp->bhw;
+    int64_t j = sp->bdim[k];
+    if (j < 0) {
+        out.v[0][0] = base0[k];
+        out.v[0][1] = base0[k];
+        out.v[n - 1][0] = base0[k];
+        out.v[n - 1][1] = base0[k];
+    } else {
+        out.v[0][0] = base0[k] + bhw[k] * zlo[j];
+        out.v[0][1] = base0[k] + bhw[k] * zhi[j];
+        double g = bhw[k] * 0.5 * (zhi[j] - zlo[j]);
+        out.v[j + 1][0] = g;
+        out.v[j + 1][1] = g;
+        double c = base0[k] + bhw[k] * 0.5 * (zlo[j] + zhi[j]);
+        out.v[n - 1][0] = c;
+        out.v[n - 1][1] = c;
+    }
+    return out;
+}
+
+/* Duals of the world lever arm r, inward normal n and mu of contact j (see
+ * _kernel.contact_geometry). Base layout: 0 gx, 1 gy, 2 cx, 3 cy, 4 m, 5 mu_g, 6 N_g,
+ * 7.. vertices (x, y), then surface mus, then corner mus. */
+static void _contact(int64_t j, double c, double s, dual gxd, dual gyd, const k_mode *md,
+                     const k_sound *sp, const double *zlo, const double *zhi, int n, int *flag,
+                     dual *rx, dual *ry, dual *nx, dual *ny, dual *mu)
+{
+    int64_t nv = sp->nv, ns = sp->ns;
+    dual px, py;
+    if (md->ctype[j] == 0) {
+        int64_t k = md->cidx[j];
+        px = _bvar(7 + 2 * k, sp, zlo, zhi, n);
+        py = _bvar(8 + 2 * k, sp, zlo, zhi, n);
+        *nx = d_const(md->snormal[2 * j], n);
+        *ny = d_const(md->snormal[2 * j + 1], n);
+        *mu = _bvar(7 + 2 * nv + md->eidx[j], sp, zlo, zhi, n);
+    } else {
+        int64_t k = md->cidx[j];
+        int64_t k2 = (k + 1) % nv;
+        dual ax = _bvar(7 + 2 * k, sp, zlo, zhi, n);
+        dual ay = _bvar(8 + 2 * k, sp, zlo, zhi, n);
+        dual bx = _bvar(7 + 2 * k2, sp, zlo, zhi, n);
+        dual by = _bvar(8 + 2 * k2, sp, zlo, zhi, n);
+        dual dx = d_sub(bx, ax, n);
+        dual dy = d_sub(by, ay, n);
+        dual il = d_recip(d_sqrt(d_add(d_sq(dx, n), d_sq(dy, n), n), n, flag), n, flag);
+        dual ux = d_mul(dx, il, n);
+        dual uy = d_mul(dy, il, n);
+        px = d_add(ax, d_scale(ux, md->along[j], n), n);
+        py = d_add(ay, d_scale(uy, md->along[j], n), n);
+        *nx = d_sub(d_scale(uy, -c, n), d_scale(ux, s, n), n);
+        *ny = d_sub(d_scale(ux, c, n), d_scale(uy, s, n), n);
+        *mu = _bvar(7 + 2 * nv + ns + md->eidx[j], sp, zlo, zhi, n);
+    }
+    dual dxp = d_sub(px, gxd, n);
+    dual dyp = d_sub(py, gyd, n);
+    *rx = d_sub(d_scale(dxp, c, n), d_scale(dyp, s, n), n);
+    *ry = d_add(d_scale(dxp, s, n), d_scale(dyp, c, n), n);
+}
+
+static inline dual _cross_m(dual rx, dual ry, dual fx, dual fy, int n)
+{
+    return d_sub(d_mul(rx, fy, n), d_mul(ry, fx, n), n);
+}
+
+/* All model quantities over the sub-box [zlo, zhi]: M (NSLOT duals of n = D + 2 rows). */
+static void model(double phi, double gx, double gy, const k_mode *md, const k_sound *sp,
+                  const double *zlo, const double *zhi, int *flag, dual *M)
+{
+    int n = (int)sp->ndim + 2;
+    double omega = md->omega;
+    int64_t kind = md->kind;
+    const double *slide = md->slide;
+    double fingers = sp->fingers;
+    for (int q = 0; q < NSLOT; q++)
+        M[q] = d_const(0.0, n);   /* np.zeros((NSLOT, n, 2)) */
+    double c = cos(phi);
+    double s = sin(phi);
+    dual gxd = d_addc(_bvar(0, sp, zlo, zhi, n), gx, n);
+    dual gyd = d_addc(_bvar(1, sp, zlo, zhi, n), gy, n);
+    dual cx = _bvar(2, sp, zlo, zhi, n);
+    dual cy = _bvar(3, sp, zlo, zhi, n);
+    dual ms = _bvar(4, sp, zlo, zhi, n);
+    dual mug = _bvar(5, sp, zlo, zhi, n);
+    dual fng = _bvar(6, sp, zlo, zhi, n);
+    dual F = d_scale(d_mul(mug, fng, n), fingers, n);
+    M[S_IF] = d_recip(d_sq(F, n), n, flag);
+    dual rcx = d_sub(d_scale(d_sub(cx, gxd, n), c, n), d_scale(d_sub(cy, gyd, n), s, n), n);
+    dual wg = d_scale(ms, K_G_ACC, n);
+    M[S_G + 1] = d_scale(wg, -1.0, n);
+    M[S_G + 2] = d_scale(d_mul(wg, rcx, n), -1.0, n);
+    if (kind == K_KIND_STICK || kind == K_KIND_SLIDE1) {
+        dual rx, ry, nx, ny, mu;
+        _contact(0, c, s, gxd, gyd, md, sp, zlo, zhi, n, flag, &rx, &ry, &nx, &ny, &mu);
+        dual tx = ny;
+        dual ty = d_scale(nx, -1.0, n);
+        dual f1x, f1y, f2x, f2y;
+        if (kind == K_KIND_STICK) {
+            f1x = d_add(nx, d_mul(mu, tx, n), n);
+            f1y = d_add(ny, d_mul(mu, ty, n), n);
+            f2x = d_sub(nx, d_mul(mu, tx, n), n);
+            f2y = d_sub(ny, d_mul(mu, ty, n), n);
+        } else {
+            f1x = d_sub(nx, d_scale(d_mul(mu, tx, n), slide[0], n), n);
+            f1y = d_sub(ny, d_scale(d_mul(mu, ty, n), slide[0], n), n);
+            f2x = d_const(0.0, n);
+            f2y = d_const(0.0, n);
+            M[S_T] = d_scale(tx, slide[0], n);
+            M[S_T + 1] = d_scale(ty, slide[0], n);
+        }
+        M[S_W1] = f1x;
+        M[S_W1 + 1] = f1y;
+        M[S_W1 + 2] = _cross_m(rx, ry, f1x, f1y, n);
+        M[S_W2] = f2x;
+        M[S_W2 + 1] = f2y;
+        M[S_W2 + 2] = _cross_m(rx, ry, f2x, f2y, n);
+        M[S_E] = d_scale(ry, omega, n);
+        M[S_E + 1] = d_scale(rx, -omega, n);
+        M[S_VT] = d_const(1.0, n);
+        M[S_VT + 1] = d_const(1.0, n);
+        return;
+    }
+    dual r1x, r1y, n1x, n1y, mu1, r2x, r2y, n2x, n2y, mu2;
+    _contact(0, c, s, gxd, gyd, md, sp, zlo, zhi, n, flag, &r1x, &r1y, &n1x, &n1y, &mu1);
+    _contact(1, c, s, gxd, gyd, md, sp, zlo, zhi, n, flag, &r2x, &r2y, &n2x, &n2y, &mu2);
+    dual t1x = n1y;
+    dual t1y = d_scale(n1x, -1.0, n);
+    dual t2x = n2y;
+    dual t2y = d_scale(n2x, -1.0, n);
+    dual f1x = d_sub(n1x, d_scale(d_mul(mu1, t1x, n), slide[0], n), n);
+    dual f1y = d_sub(n1y, d_scale(d_mul(mu1, t1y, n), slide[0], n), n);
+    dual f2x = d_sub(n2x, d_scale(d_mul(mu2, t2x, n), slide[1], n), n);
+    dual f2y = d_sub(n2y, d_scale(d_mul(mu2, t2y, n), slide[1], n), n);
+    M[S_W1] = f1x;
+    M[S_W1 + 1] = f1y;
+    M[S_W1 + 2] = _cross_m(r1x, r1y, f1x, f1y, n);
+    M[S_W2] = f2x;
+    M[S_W2 + 1] = f2y;
+    M[S_W2 + 2] = _cross_m(r2x, r2y, f2x, f2y, n);
+    dual det = d_sub(d_mul(n1x, n2y, n), d_mul(n1y, n2x, n), n);
+    dual idet = d_recip(det, n, flag);
+    /* rhs_k = -omega (n_k . perp(r_k)) = -omega (-n_x r_y + n_y r_x) */
+    dual rhs1 = d_scale(d_sub(d_mul(n1y, r1x, n), d_mul(n1x, r1y, n), n), -omega, n);
+    dual rhs2 = d_scale(d_sub(d_mul(n2y, r2x, n), d_mul(n2x, r2y, n), n), -omega, n);
+    dual vx = d_mul(d_sub(d_mul(rhs1, n2y, n), d_mul(n1y, rhs2, n), n), idet, n);
+    dual vy = d_mul(d_sub(d_mul(n1x, rhs2, n), d_mul(rhs1, n2x, n), n), idet, n);
+    M[S_E] = vx;
+    M[S_E + 1] = vy;
+    /* tangential velocities of the contact points, times the declared slide sign */
+    dual v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega, n), n), n),
+                    d_mul(t1y, d_add(vy, d_scale(r1x, omega, n), n), n), n);
+    dual v2 = d_add(d_mul(t2x, d_sub(vx, d_scale(r2y, omega, n), n), n),
+                    d_mul(t2y, d_add(vy, d_scale(r2x, omega, n), n), n), n);
+    M[S_VT] = d_scale(v1, slide[0], n);
+    M[S_VT + 1] = d_scale(v2, slide[1], n);
+}
+
+/* c = G^T D G - 1 (must be < 0, MECHANICS 3). */
+static dual _gravity_c(const dual *M, double ik, int n, int *flag)
+{
+    (void)flag;
+    dual it1 = M[S_IF];
+    dual it3 = d_scale(it1, ik, n);
+    return d_addc(d_add(d_mul(d_sq(M[S_G + 1], n), it1, n), d_mul(d_sq(M[S_G + 2], n), it3, n), n),
+                  -1.0, n);
+}
+
+/* Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m. */
+static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *flag,
+                  dual *owx, dual *owy, dual *owm)
+{
+    dual it1 = M[S_IF];
+    dual it3 = d_scale(it1, ik, n);
+    dual ux = d_add(d_scale(M[S_W1], cp, n), d_scale(M[S_W2], sp, n), n);
+    dual uy = d_add(d_scale(M[S_W1 + 1], cp, n), d_scale(M[S_W2 + 1], sp, n), n);
+    dual um = d_add(d_scale(M[S_W1 + 2], cp, n), d_scale(M[S_W2 + 2], sp, n), n);
+    dual q = d_add(d_mul(d_add(d_sq(ux, n), d_sq(uy, n), n), it1, n), d_mul(d_sq(um, n), it3, n), n);
+    dual b = d_add(d_mul(d_mul(uy, M[S_G + 1], n), it1, n), d_mul(d_mul(um, M[S_G + 2], n), it3, n),
+                   n);
+    dual cc = _gravity_c(M, ik, n, flag);
+    if (!(cc.v[0][1] < 0.0))
+        *flag = 1;
+    dual disc = d_sub(d_sq(b, n), d_mul(q, cc, n), n);
+    dual sv = d_div(d_scale(cc, -1.0, n), d_add(b, d_sqrt(disc, n, flag), n), n, flag);
+    dual wx = d_mul(sv, ux, n);
+    dual wy = d_add(M[S_G + 1], d_mul(sv, uy, n), n);
+    dual wm = d_add(M[S_G + 2], d_mul(sv, um, n), n);
+    if (*flag != 0 || !(um.v[0][0] > 0.0 || um.v[0][1] < 0.0)) {
+        *owx = wx;
+        *owy = wy;
+        *owm = wm;
+        return;
+    }
+    /* Conditioning: the limit surface is flat in the moment (tau3 << tau1), so W_m is nearly
+     * pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. Two rounds of
+     * the equivalent forms, each a valid enclosure of the same function, met (intersected). */
+    dual kf = d_scale(d_recip(d_sqrt(it1, n, flag), n, flag), sqrt(1.0 / ik), n);
+    for (int round = 0; round < 2; round++) {
+        int f2 = 0;
+        dual ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx, n), d_sq(wy, n), n), it1, n), -1.0, n),
+                            1.0, n);
+        if (wm.v[0][0] > 0.0 || wm.v[0][1] < 0.0) {
+            dual r = d_mul(kf, d_sqrt(ratio, n, &f2), n);
+            if (f2 == 0)
+                wm = d_meet(wm, wm.v[0][0] > 0.0 ? r : d_scale(r, -1.0, n), n);
+        }
+        dual s2 = d_div(d_sub(wm, M[S_G + 2], n), um, n, &f2);
+        if (f2 != 0)
+            break;
+        sv = d_meet(sv, s2, n);
+        wx = d_meet(wx, d_mul(sv, ux, n), n);
+        wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy, n), n), n);
+        wm = d_meet(wm, d_add(M[S_G + 2], d_mul(sv, um, n), n), n);
+    }
+    *owx = wx;
+    *owy = wy;
+    *owm = wm;
+}
+
+/* Arc point at fixed psi: d' = tau1 d (x, y) and the admissibility g = omega W_m
+ * (MECHANICS 5). ik = 1 / kappa^2. */
+static void psi_point(const dual *M, double cp, double sp, double omega, double ik, int n,
+                      int *flag, dual *dx, dual *dy, dual *g)
+{
+    dual wx, wy, wm;
+    psi_W(M, cp, sp, ik, n, flag, &wx, &wy, &wm);
+    dual k = d_scale(wm, omega * ik, n);
+    *dx = d_sub(d_mul(k, M[S_E], n), wx, n);
+    *dy = d_sub(d_mul(k, M[S_E + 1], n), wy, n);
+    *g = d_scale(wm, omega, n);
+}
+
+/* The same direction as d' for admissible points, as v = e - kappa^2 omega W_xy / W_m: no
+ * cancellation between the large rotation part and the slide part. (Unused, as in sound.py.) */
+__attribute__((unused))
+static void psi_vform(const dual *M, double cp, double sp, double omega, double ik, int n,
+                      int *flag, dual *vx, dual *vy, dual *g)
+{
+    dual wx, wy, wm;
+    psi_W(M, cp, sp, ik, n, flag, &wx, &wy, &wm);
+    dual iw = d_scale(d_recip(wm, n, flag), omega / ik, n);
+    *vx = d_sub(M[S_E], d_mul(wx, iw, n), n);
+    *vy = d_sub(M[S_E + 1], d_mul(wy, iw, n), n);
+    *g = d_scale(wm, omega, n);
+}
+
+/* The line W_m = 0 of the load plane, in the xy plane: unit direction u (of w2m f1 - w1m f2),
+ * signed distance delta = cross(u, P) of its points P from the origin, and cross(f1, f2).
+ * Written without dividing by a moment (MECHANICS 5, edge kind b). */
+static void _root_line(const dual *M, int n, int *flag, dual *ex, dual *ey, dual *delta,
+                       dual *oc12)
+{
+    dual w1m = M[S_W1 + 2];
+    dual w2m = M[S_W2 + 2];
+    dual f1x = M[S_W1];
+    dual f1y = M[S_W1 + 1];
+    dual f2x = M[S_W2];
+    dual f2y = M[S_W2 + 1];
+    dual ux = d_sub(d_mul(w2m, f1x, n), d_mul(w1m, f2x, n), n);
+    dual uy = d_sub(d_mul(w2m, f1y, n), d_mul(w1m, f2y, n), n);
+    dual iu = d_recip(d_sqrt(d_add(d_sq(ux, n), d_sq(uy, n), n), n, flag), n, flag);
+    *ex = d_mul(ux, iu, n);
+    *ey = d_mul(uy, iu, n);
+    dual c12 = d_sub(d_mul(f1x, f2y, n), d_mul(f1y, f2x, n), n);
+    /* cross(u, G_xy) - G_m cross(f1, f2), G_x = 0 */
+    dual num = d_sub(d_mul(ux, M[S_G + 1], n), d_mul(M[S_G + 2], c12, n), n);
+    *delta = d_mul(num, iu, n);
+    *oc12 = c12;
+}
+
+/* F^2 - delta^2: positive iff the line W_m = 0 meets the limit surface (twice). (Unused, as in
+ * sound.py.) */
+__attribute__((unused))
+static dual root_disc(const dual *M, double ik, int n, int *flag)
+{
+    (void)ik;
+    dual ex, ey, delta, c12;
+    _root_line(M, n, flag, &ex, &ey, &delta, &c12);
+    return d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n);
+}
+
+static void root_from_line(const dual *M, dual ex, dual ey, dual delta, dual c12, double br,
+                           int n, int *flag, dual *dx, dual *dy, dual *t1, dual *t2)
+{
+    dual mu = d_scale(d_sqrt(d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n), n, flag), br, n);
+    /* n = (-u_y, u_x): cross(u, n) = 1 */
+    dual wx = d_sub(d_mul(mu, ex, n), d_mul(delta, ey, n), n);
+    dual wy = d_add(d_mul(mu, ey, n), d_mul(delta, ex, n), n);
+    dual ic = d_recip(c12, n, flag);
+    dual px = wx;
+    dual py = d_sub(wy, M[S_G + 1], n);
+    *t1 = d_mul(d_sub(d_mul(px, M[S_W2 + 1], n), d_mul(py, M[S_W2], n), n), ic, n);
+    *t2 = d_mul(d_sub(d_mul(M[S_W1], py, n), d_mul(M[S_W1 + 1], px, n), n), ic, n);
+    *dx = d_scale(wx, -1.0, n);
+    *dy = d_scale(wy, -1.0, n);
+}
+
+/* Intersection (branch br = +-1 along the line's direction) of the line W_m = 0 with the limit
+ * surface, |W_xy| = F: W_xy = delta n + mu u, mu = br sqrt(F^2 - delta^2). Returns the
+ * direction -W_xy and the t coordinates of the point (W_xy = G_xy + t1 f1 + t2 f2). */
+static void root_point(const dual *M, double br, double ik, int n, int *flag, dual *dx, dual *dy,
+                       dual *t1, dual *t2)
+{
+    (void)ik;
+    dual ex, ey, delta, c12;
+    _root_line(M, n, flag, &ex, &ey, &delta, &c12);
+    root_from_line(M, ex, ey, delta, c12, br, n, flag, dx, dy, t1, t2);
+}
+
+/* sign * (th_a + angle of (dx, dy) from the unit direction (ux, uy)); needs the direction within
+ * 90 deg of (ux, uy) over the sub-box. */
+static dual angle_dual(dual dx, dual dy, double ux, double uy, double th_a, double sign, int n,
+                       int *flag)
+{
+    dual cr = d_sub(d_scale(dy, ux, n), d_scale(dx, uy, n), n);
+    dual dt = d_add(d_scale(dx, ux, n), d_scale(dy, uy, n), n);
+    if (!(dt.v[0][0] > 0.0)) {
+        *flag = 1;
+        return d_const(0.0, n);
+    }
+    dual a = d_addc(d_atan(d_div(cr, dt, n, flag), n), th_a, n);
+    return d_scale(a, sign, n);
+}
+
+/* sign * angle of the root direction -W_xy as angle(u) + [pi if br > 0] + br atan(delta /
+ * sqrt(F^2 - delta^2)): the same function as the angle of root_from_line's direction, written as
+ * a sum so that its two parts keep their own (well conditioned) derivatives. */
+static dual root_angle(const dual *M, dual ex, dual ey, dual delta, double br, double e_a,
+                       double sign, int n, int *flag)
+{
+    dual mu = d_sqrt(d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n), n, flag);
+    if (*flag != 0)
+        return d_const(0.0, n);
+    dual at = d_atan(d_mul(delta, d_recip(mu, n, flag), n), n);
+    double cx = ex.v[n - 1][0];
+    double cy = ey.v[n - 1][0];
+    dual au = angle_dual(ex, ey, cx, cy, 0.0, 1.0, n, flag);  /* angle of u from its centre direction */
+    if (*flag != 0)
+        return d_const(0.0, n);
+    double th_u = atan2(cy, cx);
+    double c_dir = th_u + (br > 0 ? SB_PI : 0.0) + br * at.v[n - 1][0];
+    double th_c = e_a + k_wrap(c_dir - e_a);
+    dual out = d_add(au, d_scale(d_addc(at, -at.v[n - 1][0], n), br, n), n);
+    return d_scale(d_addc(out, th_c, n), sign, n);
+}
+
+/* ------------------------------------------------------------------------------------------
+ * exact cone at one point, with the kind and arc position of each edge
+ * ------------------------------------------------------------------------------------------ */
+
+/* numba's float comparison for sorting (NaN last) */
+static inline int lt_floats(double a, double b)
+{
+    return a < b || (isnan(b) && !isnan(a));
+}
+
+/* pts.sort() of 4 values: numba's quicksort sorts fewer than 16 values by insertion */
+static void sort4(double *R)
+{
+    for (int i = 1; i < 4; i++) {
+        double k = R[i];
+        int j = i;
+        while (j > 0 && lt_floats(k, R[j - 1])) {
+            R[j] = R[j - 1];
+            j -= 1;
+        }
+        R[j] = k;
+    }
+}
+
+/* As _kernel._seg_range, and res[2], res[3] = th of the min and max. */
+static void _seg_range_arg(const double *dell, double a, double b, double *res)
+{
+    double dcx = dell[0], dcy = dell[1], ux = dell[2], uy = dell[3], vx = dell[4], vy = dell[5];
+    double cA = dcx * vy - dcy * vx;
+    double cB = -(dcx * uy - dcy * ux);
+    double cC = ux * vy - uy * vx;
+    double r1, r2;
+    int nr = k_trig_roots(cC, cA, cB, &r1, &r2);
+    double pts[4];
+    pts[0] = a;
+    pts[1] = b;
+    pts[2] = b;
+    pts[3] = b;
+    if (nr == 2) {
+        for (int idx = 0; idx < 2; idx++) {
+            double r = idx == 0 ? r1 : r2;
+            double x = a + k_mod2pi(r - a);
+            if (x < b)
+                pts[2 + idx] = x;
+        }
+    }
+    sort4(pts);
+    double ca = cos(pts[0]);
+    double sa = sin(pts[0]);
+    double px = dcx + ux * ca + vx * sa;
+    double py = dcy + uy * ca + vy * sa;
+    double a0 = atan2(py, px);
+    double cum = 0.0;
+    double lo = 0.0;
+    double hi = 0.0;
+    double tlo = pts[0];
+    double thi = pts[0];
+    for (int i = 1; i < 4; i++) {
+        if (pts[i] <= pts[i - 1])
+            continue;
+        double ci = cos(pts[i]);
+        double si = sin(pts[i]);
+        double qx = dcx + ux * ci + vx * si;
+        double qy = dcy + uy * ci + vy * si;
+        double dl = atan2(px * qy - py * qx, px * qx + py * qy);
+        double m = 0.5 * (pts[i] + pts[i - 1]);
+        double cm = cos(m);
+        double sm = sin(m);
+        double mx = dcx + ux * cm + vx * sm;
+        double my = dcy + uy * cm + vy * sm;
+        double tx = -ux * sm + vx * cm;
+        double ty = -uy * sm + vy * cm;
+        double sg = mx * ty - my * tx;
+        if (sg > 0.0 && dl < 0.0)
+            dl += K_TWO_PI;
+        else if (sg < 0.0 && dl > 0.0)
+            dl -= K_TWO_PI;
+        cum += dl;
+        if (cum < lo) {
+            lo = cum;
+            tlo = pts[i];
+        }
+        if (cum > hi) {
+            hi = cum;
+            thi = pts[i];
+        }
+        px = qx;
+        py = qy;
+    }
+    res[0] = a0 + lo;
+    res[1] = a0 + hi;
+    res[2] = tlo;
+    res[3] = thi;
+}
+
+/* The model parameters at the box point z (as point_candidate and point_cone build them):
+ * p (nb), com (2), verts (nv, 2), smu (max(ns, 1)), cmu (max(nc, 1)). */
+typedef struct {
+    double p[NB_MAX];
+    double com[2];
+    double verts[2 * MAX_VERTICES];
+    double smu[MAX_SURFACES > 0 ? MAX_SURFACES : 1];
+    double cmu[MAX_CORNERS > 0 ? MAX_CORNERS : 1];
+} point_params;
+
+static void _point_params(const double *z, const k_sound *sp, point_params *pp)
+{
+    int64_t nb = sp->nb, nv = sp->nv, ns = sp->ns, nc = sp->nc;
+    const double *base0 = sp->base0, *bhw = sp->bhw;
+    const int64_t *bdim = sp->bdim;
+    double *p = pp->p;
+    for (int64_t k = 0; k < nb; k++)
+        p[k] = base0[k] + (bdim[k] >= 0 ? bhw[k] * z[bdim[k]] : 0.0);
+    pp->com[0] = p[2];
+    pp->com[1] = p[3];
+    for (int64_t k = 0; k < nv; k++) {
+        pp->verts[2 * k] = p[7 + 2 * k];
+        pp->verts[2 * k + 1] = p[8 + 2 * k];
+    }
+    pp->smu[0] = 0.0;  /* np.zeros(max(ns, 1)) */
+    for (int64_t k = 0; k < ns; k++)
+        pp->smu[k] = p[7 + 2 * nv + k];
+    pp->cmu[0] = 0.0;
+    for (int64_t k = 0; k < nc; k++)
+        pp->cmu[k] = p[7 + 2 * nv + ns + k];
+}
+
+/* Direction angle (atan2, rad) of candidate kd at the point z, in floats: the same formulas as
+ * the interval model (psi_W's ray quadratic, root_from_line, slide t). NaN if undefined there. */
+static double point_candidate(const double *z, int64_t kd, double ps, double br, double phi,
+                              double gx, double gy, const k_mode *md, const k_sound *sp)
+{
+    point_params pp;
+    _point_params(z, sp, &pp);
+    const double *p = pp.p;
+    double omega = md->omega;
+    const double *slide = md->slide;
+    double kappa = sp->kappa;
+    double f = sp->fingers * p[5] * p[6];
+    double it1 = 1.0 / (f * f);
+    double it3 = it1 / (kappa * kappa);
+    double px = gx + p[0];
+    double py = gy + p[1];
+    double L[12];
+    int st = k_loads(phi, px, py, md, pp.com, p[4], pp.verts, sp->nv, pp.smu, pp.cmu, L);
+    if (st != K_OK)
+        return NAN;
+    if (kd == C_SLIDE) {
+        double g[5];
+        k_contact_geometry(0, phi, px, py, md, pp.verts, sp->nv, pp.smu, pp.cmu, g);
+        double nx = g[2], ny = g[3];
+        return atan2(-slide[0] * nx, slide[0] * ny);
+    }
+    if (kd == C_ROOT) {
+        double w1m = L[1 * 3 + 2];
+        double w2m = L[2 * 3 + 2];
+        double ux = w2m * L[1 * 3 + 0] - w1m * L[2 * 3 + 0];
+        double uy = w2m * L[1 * 3 + 1] - w1m * L[2 * 3 + 1];
+        double nu = hypot(ux, uy);
+        double ex = ux / nu;
+        double ey = uy / nu;
+        double c12 = L[1 * 3 + 0] * L[2 * 3 + 1] - L[1 * 3 + 1] * L[2 * 3 + 0];
+        double delta = (ux * L[0 * 3 + 1] - L[0 * 3 + 2] * c12) / nu;
+        double m2 = 1.0 / it1 - delta * delta;
+        if (!(m2 > 0.0))
+            return NAN;
+        double mu = br * sqrt(m2);
+        double wx = mu * ex - delta * ey;
+        double wy = mu * ey + delta * ex;
+        return atan2(-wy, -wx);
+    }
+    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
+    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
+    double ux = cp * L[1 * 3 + 0] + sn * L[2 * 3 + 0];
+    double uy = cp * L[1 * 3 + 1] + sn * L[2 * 3 + 1];
+    double um = cp * L[1 * 3 + 2] + sn * L[2 * 3 + 2];
+    double q = (ux * ux + uy * uy) * it1 + um * um * it3;
+    double b = uy * L[0 * 3 + 1] * it1 + um * L[0 * 3 + 2] * it3;
+    double cc = L[0 * 3 + 1] * L[0 * 3 + 1] * it1 + L[0 * 3 + 2] * L[0 * 3 + 2] * it3 - 1.0;
+    if (!(cc < 0.0))
+        return NAN;
+    double sv = -cc / (b + sqrt(b * b - q * cc));
+    double wx = sv * ux;
+    double wy = L[0 * 3 + 1] + sv * uy;
+    double wm = L[0 * 3 + 2] + sv * um;
+    double k = wm * omega / (kappa * kappa);
+    return atan2(k * L[3 * 3 + 1] - wy, k * L[3 * 3 + 0] - wx);
+}
+
+/* Exact cone at box point z. out (8) = lo, hi (unwrapped raw), kind_lo, psi_lo, kind_hi, psi_hi,
+ * status, unused. Two-piece cones report status SPLIT (not certifiable here). */
+static void point_cone(const double *z, double phi, double gx, double gy, const k_mode *md,
+                       const k_sound *sp, double *out)
+{
+    point_params pp;
+    _point_params(z, sp, &pp);
+    const double *p = pp.p;
+    const double *slide = md->slide;
+    double kappa = sp->kappa;
+    double f = sp->fingers * p[5] * p[6];
+    double tau[3];
+    tau[0] = f * f;
+    tau[1] = f * f;
+    tau[2] = (kappa * f) * (kappa * f);  /* numba's x ** 2: one multiplication */
+    double px = gx + p[0];
+    double py = gy + p[1];
+    double L[12];
+    int st = k_loads(phi, px, py, md, pp.com, p[4], pp.verts, sp->nv, pp.smu, pp.cmu, L);
+    out[6] = st;
+    if (st != K_OK)
+        return;
+    double res[4];
+    if (md->kind == K_KIND_SLIDE1) {
+        double g[5];
+        k_contact_geometry(0, phi, px, py, md, pp.verts, sp->nv, pp.smu, pp.cmu, g);
+        double nx = g[2], ny = g[3];
+        st = k_cone_slide1(L, tau, ny, -nx, slide[0], res);
+        out[6] = st;
+        if (st != K_OK)
+            return;
+        double a2 = atan2(slide[0] * -nx, slide[0] * ny);
+        int d_is_lo = fabs(k_wrap(res[0] - a2)) > 1e-12;
+        out[0] = res[0];
+        out[1] = res[1];
+        out[2] = d_is_lo ? C_END0 : C_SLIDE;
+        out[4] = d_is_lo ? C_SLIDE : C_END0;
+        out[3] = 0.0;
+        out[5] = 0.0;
+        return;
+    }
+    double arc[10], dell[12];
+    st = k_arc_setup(L, L + 3, L + 6, tau, arc);
+    out[6] = st;
+    if (st != K_OK)
+        return;
+    k_direction_ellipse(L, L + 3, L + 6, L + 9, tau, arc, dell);
+    double pieces[4];
+    int npc = k_admissible_pieces(arc, dell, pieces);
+    if (npc == 0) {
+        out[6] = K_EMPTY;
+        return;
+    }
+    if (npc == 2) {
+        out[6] = K_SPLIT;
+        return;
+    }
+    _seg_range_arg(dell, pieces[0], pieces[1], res);
+    out[0] = res[0];
+    out[1] = res[1];
+    double th0 = arc[6];
+    double th1 = arc[6] + arc[7];
+    double a = pieces[0];
+    double b = pieces[1];
+    for (int side = 0; side < 2; side++) {
+        double th = res[2 + side];
+        int kd;
+        double ps;
+        if (fabs(th - th0) < 1e-14 && fabs(a - th0) < 1e-14) {
+            kd = C_END0;
+            ps = 0.0;
+        } else if (fabs(th - th1) < 1e-12 && fabs(b - th1) < 1e-12) {
+            kd = C_END1;
+            ps = 0.5 * SB_PI;
+        } else if (fabs(th - a) < 1e-14 || fabs(th - b) < 1e-14) {
+            kd = C_ROOT;
+            ps = 0.0;
+        } else {
+            kd = C_TAN;
+            double t1 = arc[0] + arc[2] * cos(th) + arc[3] * sin(th);
+            double t2 = arc[1] + arc[4] * cos(th) + arc[5] * sin(th);
+            ps = atan2(t2, t1);
+        }
+        out[2 + 2 * side] = kd;
+        out[3 + 2 * side] = ps;
+    }
+}
+
+/* ------------------------------------------------------------------------------------------
+ * branch and bound per edge
+ * ------------------------------------------------------------------------------------------ */
+
+/* Direction (d_x, d_y) duals of candidate kind kd; admissibility not checked here. */
+static void _cand_dir(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
+                      double ik, int n, int *flag, dual *dx, dual *dy)
+{
+    (void)kw;
+    if (kd == C_ROOT) {
+        dual t1, t2;
+        root_point(M, br, ik, n, flag, dx, dy, &t1, &t2);
+        return;
+    }
+    if (kd == C_SLIDE) {
+        *dx = M[S_T];
+        *dy = M[S_T + 1];
+        return;
+    }
+    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
+    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
+    dual g;
+    psi_point(M, cp, sn, omega, ik, n, flag, dx, dy, &g);
+}
+
+/* Value-only enclosure of sign * angle of (dx, dy): the corners of the rectangle of the two
+ * enclosures (the extremes of a convex set's angles are at its corners), unwrapped at the centre
+ * direction on the branch of e_a. Fails if the rectangle reaches the origin. */
+static dual _angle_rect(dual dx, dual dy, double e_a, double sign, int n, int *flag)
+{
+    double x0 = dx.v[0][0];
+    double x1 = dx.v[0][1];
+    double y0 = dy.v[0][0];
+    double y1 = dy.v[0][1];
+    dual out = d_const(0.0, n);
+    if (x0 <= 0.0 && 0.0 <= x1 && y0 <= 0.0 && 0.0 <= y1) {
+        *flag = 1;
+        return out;
+    }
+    double a = atan2(dy.v[n - 1][0], dx.v[n - 1][0]);
+    double th_a = e_a + k_wrap(a - e_a);
+    double lo = 1e300;
+    double hi = -1e300;
+    for (int i = 0; i < 4; i++) {
+        double cx = i % 2 == 0 ? x0 : x1;
+        double cy = i < 2 ? y0 : y1;
+        double t = th_a + k_wrap(atan2(cy, cx) - a);
+        lo = PYMIN(lo, t);
+        hi = PYMAX(hi, t);
+    }
+    if (sign > 0.0) {
+        out.v[0][0] = lo;
+        out.v[0][1] = hi;
+    } else {
+        out.v[0][0] = -hi;
+        out.v[0][1] = -lo;
+    }
+    return out;
+}
+
+/* angle_dual, or the corner (value-only) enclosure when the direction leaves 90 deg. */
+static dual _angle_any(dual dx, dual dy, double ax, double ay, double th_a, double e_a,
+                       double sign, int n, int *flag)
+{
+    int f1 = 0;
+    dual A = angle_dual(dx, dy, ax, ay, th_a, sign, n, &f1);
+    if (f1 == 0)
+        return A;
+    return _angle_rect(dx, dy, e_a, sign, n, flag);
+}
+
+/* sign * angle of (dx, dy), anchored at its centre direction on the branch of e_a. */
+static dual _angle_at(dual dx, dual dy, double e_a, double sign, int n, int *flag)
+{
+    double ax = dx.v[n - 1][0];
+    double ay = dy.v[n - 1][0];
+    double nrm = hypot(ax, ay);
+    if (!(nrm > 0.0)) {
+        *flag = 1;
+        return d_const(0.0, n);
+    }
+    ax /= nrm;
+    ay /= nrm;
+    double th_a = e_a + k_wrap(atan2(ay, ax) - e_a);
+    return angle_dual(dx, dy, ax, ay, th_a, sign, n, flag);
+}
+
+/* sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
+ * centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
+ * valid, and only over the part of the sub-box where the arc point is admissible (it straddles
+ * W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint).
+ * Returns the enclosure; *mode and *hint as the Python tuple's second and third items. */
+static dual cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
+                       double ik, double e_a, double sign, int n, int *flag, const dual *WC,
+                       const dual *RC, const dual *LC, int cached, int *mode, int *hint)
+{
+    *mode = 0;
+    *hint = -1;
+    if (kd == C_ROOT || kd == C_SLIDE) {
+        dual dx, dy;
+        if ((cached & 2) != 0 && kd == C_ROOT) {
+            int ib = br > 0 ? 0 : 1;
+            dx = RC[2 * ib];
+            dy = RC[2 * ib + 1];
+        } else {
+            _cand_dir(M, kd, ps, kw, br, omega, ik, n, flag, &dx, &dy);
+        }
+        if (*flag != 0)
+            return d_const(0.0, n);
+        int f1 = 0;
+        dual A = _angle_at(dx, dy, e_a, sign, n, &f1);
+        if (kd == C_ROOT) {
+            int f3 = 0;
+            dual B;
+            if ((cached & 2) != 0) {
+                B = root_angle(M, LC[0], LC[1], LC[2], br, e_a, sign, n, &f3);
+            } else {
+                dual ex, ey, delta, c12;
+                _root_line(M, n, &f3, &ex, &ey, &delta, &c12);
+                B = root_angle(M, ex, ey, delta, br, e_a, sign, n, &f3);
+            }
+            if (f3 == 0) {
+                if (f1 == 0)
+                    return d_meet(A, B, n);
+                return B;
+            }
+        }
+        if (f1 == 0)
+            return A;
+        *mode = 1;
+        return _angle_rect(dx, dy, e_a, sign, n, flag);
+    }
+    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
+    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
+    dual wx, wy, wm;
+    if ((cached & 1) != 0 && kd == C_END0) {
+        wx = WC[0];
+        wy = WC[1];
+        wm = WC[2];
+    } else if ((cached & 1) != 0 && kd == C_END1) {
+        wx = WC[3];
+        wy = WC[4];
+        wm = WC[5];
+    } else {
+        psi_W(M, cp, sn, ik, n, flag, &wx, &wy, &wm);
+    }
+    if (*flag != 0)
+        return d_const(0.0, n);
+    dual k = d_scale(wm, omega * ik, n);
+    if (!(k.v[0][1] > 0.0)) {
+        *mode = 2;
+        return d_const(-1e300, n);
+    }
+    if (!(k.v[0][0] > 0.0)) {
+        /* Straddles the admissibility switch W_m = 0: bound only the admissible part, k >= 0.
+         * For fixed e and W the direction of k e - W turns monotonically with k (a point moving
+         * on a line), so its extremes over k in [0, k_hi] are at the two ends. */
+        int hnt = 0;
+        double best = -1.0;
+        for (int i = 1; i < n - 1; i++) {
+            double a0 = fabs(k.v[i][0]), a1 = fabs(k.v[i][1]);
+            double w = PYMAX(a0, a1);
+            if (w > best) {
+                best = w;
+                hnt = i - 1;
+            }
+        }
+        dual ka = d_const(0.0, n);
+        dual kb = d_const(k.v[0][1], n);
+        /* anchor: the centre's W direction (k = 0 end) */
+        double ax = -wx.v[n - 1][0];
+        double ay = -wy.v[n - 1][0];
+        double nrm = hypot(ax, ay);
+        if (!(nrm > 0.0)) {
+            *flag = 1;
+            *mode = 0;
+            *hint = hnt;
+            return d_const(0.0, n);
+        }
+        ax /= nrm;
+        ay /= nrm;
+        double th_a = e_a + k_wrap(atan2(ay, ax) - e_a);
+        dual A = _angle_any(d_sub(d_mul(ka, M[S_E], n), wx, n), d_sub(d_mul(ka, M[S_E + 1], n), wy, n),
+                            ax, ay, th_a, e_a, sign, n, flag);
+        dual B = _angle_any(d_sub(d_mul(kb, M[S_E], n), wx, n), d_sub(d_mul(kb, M[S_E + 1], n), wy, n),
+                            ax, ay, th_a, e_a, sign, n, flag);
+        A.v[0][0] = PYMIN(A.v[0][0], B.v[0][0]);
+        A.v[0][1] = PYMAX(A.v[0][1], B.v[0][1]);
+        *mode = 1;
+        *hint = hnt;
+        return A;
+    }
+    dual dx = d_sub(d_mul(k, M[S_E], n), wx, n);
+    dual dy = d_sub(d_mul(k, M[S_E + 1], n), wy, n);
+    double ax = dx.v[n - 1][0];
+    double ay = dy.v[n - 1][0];
+    double nrm = hypot(ax, ay);
+    if (!(nrm > 0.0)) {
+        *flag = 1;
+        return d_const(0.0, n);
+    }
+    ax /= nrm;
+    ay /= nrm;
+    double th_a = e_a + k_wrap(atan2(ay, ax) - e_a);
+    int f1 = 0;
+    dual A = angle_dual(dx, dy, ax, ay, th_a, sign, n, &f1);
+    /* the same direction without cancellation: v = e - kappa^2 omega W_xy / W_m */
+    int f2 = 0;
+    dual iw = d_scale(d_recip(wm, n, &f2), omega / ik, n);
+    dual vx = d_sub(M[S_E], d_mul(wx, iw, n), n);
+    dual vy = d_sub(M[S_E + 1], d_mul(wy, iw, n), n);
+    dual B = angle_dual(vx, vy, ax, ay, th_a, sign, n, &f2);
+    if (f1 != 0 && f2 != 0) {
+        *mode = 1;
+        return _angle_rect(dx, dy, e_a, sign, n, flag);
+    }
+    if (f1 != 0)
+        return B;
+    if (f2 != 0)
+        return A;
+    return d_meet(A, B, n);
+}
+
+/* Branch (+-1) of the W_m = 0 line's intersection that lies on the arc at the centre. */
+static int _centre_branch(const dual *M, int n)
+{
+    int c = n - 1;
+    double f1x = M[S_W1].v[c][0];
+    double f1y = M[S_W1 + 1].v[c][0];
+    double w1m = M[S_W1 + 2].v[c][0];
+    double f2x = M[S_W2].v[c][0];
+    double f2y = M[S_W2 + 1].v[c][0];
+    double w2m = M[S_W2 + 2].v[c][0];
+    double gy = M[S_G + 1].v[c][0];
+    double gm = M[S_G + 2].v[c][0];
+    double ux = w2m * f1x - w1m * f2x;
+    double uy = w2m * f1y - w1m * f2y;
+    double nu = hypot(ux, uy);
+    double ex = ux / nu;
+    double ey = uy / nu;
+    double c12 = f1x * f2y - f1y * f2x;
+    double delta = (ux * gy - gm * c12) / nu;
+    double m2 = PYMAX(1.0 / M[S_IF].v[c][0] - delta * delta, 0.0);
+    double best = -1e300;
+    int out = 1;
+    for (int ib = 0; ib < 2; ib++) {
+        double br = ib == 0 ? 1.0 : -1.0;
+        double mu = br * sqrt(m2);
+        double wx = mu * ex - delta * ey;
+        double wy = mu * ey + delta * ex;
+        double px = wx;
+        double py = wy - gy;
+        double t1 = (px * f2y - py * f2x) / c12;
+        double t2 = (f1x * py - f1y * px) / c12;
+        double sc = PYMIN(t1, t2);
+        if (sc > best) {
+            best = sc;
+            out = ib == 0 ? 1 : -1;
+        }
+    }
+    return out;
+}
+
+/* Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5) and
+ * return ok, with g0_pos, g1_pos, g0_neg, g1_neg, br: end admissibility signs certified, and the
+ * branch of the W_m = 0 line that can meet the arc (0: none can). Fills the caches WC (W_x, W_y,
+ * W_m at psi = 0 and pi/2) and RC (-W_xy at the two root branches), and LC. */
+static int _topology(const dual *M, int64_t kind, double omega, double ik, int kw, int n,
+                     int *flag, dual *WC, dual *RC, dual *LC, int *g0p_, int *g1p_, int *g0n_,
+                     int *g1n_, int *br_)
+{
+    (void)kw;
+    *g0p_ = 0;
+    *g1p_ = 0;
+    *g0n_ = 0;
+    *g1n_ = 0;
+    *br_ = 0;
+    dual cc = _gravity_c(M, ik, n, flag);
+    if (!(cc.v[0][1] < 0.0) || *flag != 0)
+        return 0;
+    if (kind == K_KIND_SLIDE1) {
+        dual dx, dy, g;
+        psi_point(M, 1.0, 0.0, omega, ik, n, flag, &dx, &dy, &g);
+        dual cr = d_sub(d_mul(dx, M[S_T + 1], n), d_mul(dy, M[S_T], n), n);
+        int ok = *flag == 0 && g.v[0][0] > 0.0 && (cr.v[0][0] > 0.0 || cr.v[0][1] < 0.0);
+        *g0p_ = 1;
+        return ok;
+    }
+    if (!(M[S_VT].v[0][0] > 0.0 && M[S_VT + 1].v[0][0] > 0.0))
+        return 0;
+    psi_W(M, 1.0, 0.0, ik, n, flag, &WC[0], &WC[1], &WC[2]);
+    psi_W(M, 0.0, 1.0, ik, n, flag, &WC[3], &WC[4], &WC[5]);
+    if (*flag != 0)
+        return 0;
+    dual g0 = d_scale(WC[2], omega, n);
+    dual g1 = d_scale(WC[5], omega, n);
+    int g0p = g0.v[0][0] > 0.0;
+    int g1p = g1.v[0][0] > 0.0;
+    int g0n = g0.v[0][1] < 0.0;
+    int g1n = g1.v[0][1] < 0.0;
+    *g0p_ = g0p;
+    *g1p_ = g1p;
+    *g0n_ = g0n;
+    *g1n_ = g1n;
+    if (!(g0p || g1p))
+        return 0;
+    if ((g0p && g1n) || (g0n && g1p)) {
+        /* Ends of certified opposite admissibility: W_m is linear in t and a line meets the
+         * ellipse at most twice, so exactly one crossing lies on the arc, at every z of Z. It is
+         * a simple crossing, so the line meets the limit surface twice and the branches stay
+         * distinct; the on-arc one is continuous on Z, hence the same branch throughout. Take it
+         * from the centre values. */
+        *br_ = _centre_branch(M, n);
+        return 1;
+    }
+    /* at most one crossing of W_m = 0 on the arc: one branch of the line never meets t >= 0 */
+    dual ex, ey, delta, c12;
+    _root_line(M, n, flag, &ex, &ey, &delta, &c12);
+    if (*flag != 0)
+        return 0;
+    LC[0] = ex;
+    LC[1] = ey;
+    LC[2] = delta;
+    dual disc = d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n);
+    if (disc.v[0][1] < 0.0)
+        return 1;  /* the line misses the limit surface */
+    if (!(disc.v[0][0] > 0.0))
+        return 0;
+    int off[2];
+    for (int ib = 0; ib < 2; ib++) {
+        double br = ib == 0 ? 1.0 : -1.0;
+        dual t1, t2;
+        root_from_line(M, ex, ey, delta, c12, br, n, flag, &RC[2 * ib], &RC[2 * ib + 1], &t1, &t2);
+        off[ib] = t1.v[0][1] < 0.0 || t2.v[0][1] < 0.0;
+    }
+    if (*flag != 0)
+        return 0;
+    if (off[0] && off[1])
+        return 1;
+    if (off[0]) {
+        *br_ = -1;
+        return 1;
+    }
+    if (off[1]) {
+        *br_ = 1;
+        return 1;
+    }
+    return 0;
+}
+
+/* np.argsort(a) as numba compiles it (quicksort, numba/misc/quicksort.py: median-of-three
+ * partitions, insertion sort below 16 items, floats compared with NaN last), so that ties of
+ * the vertex values order exactly as in the numba kernel. R (n) receives the indices. */
+#define QS_SMALL 15
+#define QS_MAX_STACK 100
+
+static void _qs_insertion(const double *A, int64_t *R, int64_t low, int64_t high)
+{
+    if (high <= low)
+        return;
+    for (int64_t i = low + 1; i < high + 1; i++) {
+        int64_t k = R[i];
+        double v = A[k];
+        int64_t j = i;
+        while (j > low && lt_floats(v, A[R[j - 1]])) {
+            R[j] = R[j - 1];
+            j -= 1;
+        }
+        R[j] = k;
+    }
+}
+
+static int64_t _qs_partition(const double *A, int64_t *R, int64_t low, int64_t high)
+{
+    int64_t t;
+    int64_t mid = (low + high) >> 1;
+    /* median of three {low, middle, high} */
+    if (lt_floats(A[R[mid]], A[R[low]])) {
+        t = R[low]; R[low] = R[mid]; R[mid] = t;
+    }
+    if (lt_floats(A[R[high]], A[R[mid]])) {
+        t = R[high]; R[high] = R[mid]; R[mid] = t;
+    }
+    if (lt_floats(A[R[mid]], A[R[low]])) {
+        t = R[low]; R[low] = R[mid]; R[mid] = t;
+    }
+    double pivot = A[R[mid]];
+    /* temporarily stash the pivot at the end */
+    t = R[high]; R[high] = R[mid]; R[mid] = t;
+    int64_t i = low;
+    int64_t j = high - 1;
+    for (;;) {
+        while (i < high && lt_floats(A[R[i]], pivot))
+            i += 1;
+        while (j >= low && lt_floats(pivot, A[R[j]]))
+            j -= 1;
+        if (i >= j)
+            break;
+        t = R[i]; R[i] = R[j]; R[j] = t;
+        i += 1;
+        j -= 1;
+    }
+    /* put the pivot back in its final place */
+    t = R[i]; R[i] = R[high]; R[high] = t;
+    return i;
+}
+
+static void _argsort(const double *A, int64_t n, int64_t *R)
+{
+    for (int64_t i = 0; i < n; i++)
+        R[i] = i;
+    if (n < 2)
+        return;
+    int64_t slo[QS_MAX_STACK], shi[QS_MAX_STACK];
+    slo[0] = 0;
+    shi[0] = n - 1;
+    int ns = 1;
+    while (ns > 0) {
+        ns -= 1;
+        int64_t low = slo[ns], high = shi[ns];
+        /* partition until it becomes more efficient to do an insertion sort */
+        while (high - low >= QS_SMALL) {
+            if (ns >= QS_MAX_STACK)
+                abort();  /* numba asserts n < MAX_STACK; unreachable for 2^10 items */
+            int64_t i = _qs_partition(A, R, low, high);
+            /* push the largest partition on the stack */
+            if (high - i > i - low) {
+                if (high > i) {
+                    slo[ns] = i + 1;
+                    shi[ns] = high;
+                    ns += 1;
+                }
+                high = i - 1;
+            } else {
+                if (i > low) {
+                    slo[ns] = low;
+                    shi[ns] = i - 1;
+                    ns += 1;
+                }
+                low = i + 1;
+            }
+        }
+        _qs_insertion(A, R, low, high);
+    }
+}
+
+/* A better lower bound of max f: sample the box edges through the three worst vertices (the
+ * failures of the vertex rule are interior extremes along one parameter, MECHANICS 7). Only
+ * improves pruning; soundness does not depend on it. fv (nfv) the vertex values. */
+static double line_search(int side, double ref, double L, const double *fv, int64_t nfv,
+                          int nsamp, double phi, double gx, double gy, const k_mode *md,
+                          const k_sound *sp)
+{
+    int64_t ndim = sp->ndim;
+    double sign = side == 0 ? 1.0 : -1.0;
+    double negfv[NBOX_MAX];
+    int64_t order[NBOX_MAX];
+    for (int64_t i = 0; i < nfv; i++)
+        negfv[i] = -fv[i];
+    _argsort(negfv, nfv, order);
+    double pc[8] = {0.0};
+    double z[MAX_UNCERTAIN_DIMS];
+    int64_t nr = nfv < 3 ? nfv : 3;
+    for (int64_t r = 0; r < nr; r++) {
+        int64_t iv = order[r];
+        for (int64_t j = 0; j < ndim; j++) {
+            for (int64_t k = 0; k < ndim; k++)
+                z[k] = ((iv >> (ndim - 1 - k)) & 1) ? 1.0 : -1.0;
+            for (int m = 1; m < nsamp; m++) {
+                z[j] = -1.0 + 2.0 * (double)m / (double)nsamp;
+                point_cone(z, phi, gx, gy, md, sp, pc);
+                if (pc[6] == K_OK) {
+                    double lu = ref + k_wrap(pc[0] - ref);
+                    double e = side == 0 ? lu : lu + (pc[1] - pc[0]);
+                    if (sign * e > L)
+                        L = sign * e;
+                }
+            }
+        }
+    }
+    return L;
+}
+
+/* Certified upper bound of f = lo (side 0) or -hi (side 1) over the box, unwrapped near ref.
+ * Returns the result code, *bound the bound (or the status as a float, as sound.py). stats (4):
+ * boxes, interval evaluations, pruned, budget hit. blo, bhi: the box stack, (budget + 2, ndim). */
+static int edge_bound(int side, double ref, double L0, double phi, double gx, double gy,
+                      const k_mode *md, const k_sound *sp, const double *fv, int64_t nfv,
+                      int64_t *stats, double *blo, double *bhi, double *bound)
+{
+    int64_t ndim = sp->ndim;
+    int64_t budget = sp->budget;
+    double tol = sp->tol;
+    double kappa = sp->kappa;
+    double omega = md->omega;
+    int64_t kind = md->kind;
+    int n = (int)ndim + 2;
+    double ik = 1.0 / (kappa * kappa);
+    double sign = side == 0 ? 1.0 : -1.0;
+    int64_t top = 0;
+    for (int64_t i = 0; i < ndim; i++) {
+        blo[i] = -1.0;
+        bhi[i] = 1.0;
+    }
+    top = 1;
+    double L = L0;
+    double U = -1e300;
+    double pc[8] = {0.0};
+    int flag = 0;
+    int64_t boxes = 0;
+    double zlo[MAX_UNCERTAIN_DIMS], zhi[MAX_UNCERTAIN_DIMS];
+    double zc[MAX_UNCERTAIN_DIMS], zf[MAX_UNCERTAIN_DIMS], zf2[MAX_UNCERTAIN_DIMS];
+    double gmax[MAX_UNCERTAIN_DIMS];
+    dual WC[6], RC[4], LC[3];
+    for (int q = 0; q < 6; q++)
+        WC[q] = d_const(0.0, n);
+    for (int q = 0; q < 4; q++)
+        RC[q] = d_const(0.0, n);
+    for (int q = 0; q < 3; q++)
+        LC[q] = d_const(0.0, n);
+    dual M[NSLOT];
+    while (top > 0) {
+        top -= 1;
+        memcpy(zlo, blo + top * ndim, sizeof(double) * ndim);
+        memcpy(zhi, bhi + top * ndim, sizeof(double) * ndim);
+        boxes += 1;
+        if (boxes > budget) {
+            stats[0] += boxes;
+            stats[3] += 1;
+            *bound = 0.0;
+            return R_UNCERTIFIED;
+        }
+        for (int64_t i = 0; i < ndim; i++)
+            zc[i] = 0.5 * (zlo[i] + zhi[i]);
+        point_cone(zc, phi, gx, gy, md, sp, pc);
+        int ok_split = 1;
+        if (pc[6] == K_SPLIT) {
+            stats[0] += boxes;
+            *bound = pc[6];
+            return R_UNCERTIFIED;
+        }
+        if (pc[6] != K_OK) {
+            stats[0] += boxes;
+            *bound = pc[6];
+            return R_EMPTY;
+        }
+        int64_t split_dim = -1;
+        double ub = 1e300;
+        if (ok_split) {
+            double lo_u = ref + k_wrap(pc[0] - ref);
+            double hi_u = lo_u + (pc[1] - pc[0]);
+            double e_a = side == 0 ? lo_u : hi_u;
+            double fa = sign * e_a;
+            if (fa > L)
+                L = fa;
+            int64_t kd = (int64_t)pc[2 + 2 * side];
+            double ps = pc[3 + 2 * side];
+            flag = 0;
+            model(phi, gx, gy, md, sp, zlo, zhi, &flag, M);
+            stats[1] += 1;
+            /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
+            double w1m = 0.5 * (M[S_W1 + 2].v[0][0] + M[S_W1 + 2].v[0][1]);
+            double w2m = 0.5 * (M[S_W2 + 2].v[0][0] + M[S_W2 + 2].v[0][1]);
+            int kw = fabs(w1m) >= fabs(w2m) ? 1 : 2;
+            int g0p, g1p, g0n, g1n, br;
+            int topo_ok = _topology(M, kind, omega, ik, kw, n, &flag, WC, RC, LC, &g0p, &g1p,
+                                    &g0n, &g1n, &br);
+            /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
+            int cmask = 0;
+            if (kind != K_KIND_SLIDE1)
+                cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
+            if (topo_ok && flag == 0) {
+                /* candidate set J covering every point of the sub-box */
+                int nj = 0;
+                int64_t jk[2] = {0, 0};
+                double jp[2] = {0.0, 0.0};
+                int good = 1;
+                if (kind == K_KIND_SLIDE1) {
+                    jk[0] = kd;
+                    jp[0] = 0.0;
+                    nj = 1;
+                } else if (kd == C_END0 || kd == C_END1) {
+                    int gp = kd == C_END0 ? g0p : g1p;
+                    int go = kd == C_END0 ? g1p : g0p;
+                    jk[0] = kd;
+                    jp[0] = ps;
+                    nj = 1;
+                    if (!gp) {
+                        if (go && br != 0) {
+                            jk[1] = C_ROOT;
+                            jp[1] = 0.0;
+                            nj = 2;
+                        } else {
+                            good = 0;
+                        }
+                    }
+                } else if (kd == C_ROOT) {
+                    if (br == 0) {
+                        good = 0;
+                    } else {
+                        jk[0] = C_ROOT;
+                        jp[0] = 0.0;
+                        nj = 1;
+                        if (!((g0p && g1n) || (g0n && g1p))) {
+                            /* one end uncertain: where it is admissible it is a candidate */
+                            if (g1p)
+                                jk[1] = C_END0;
+                            else
+                                jk[1] = C_END1;
+                            jp[1] = g1p ? 0.0 : 0.5 * SB_PI;
+                            nj = 2;
+                        }
+                    }
+                } else {  /* tangent */
+                    dual tdx, tdy, gt;
+                    psi_point(M, cos(ps), sin(ps), omega, ik, n, &flag, &tdx, &tdy, &gt);
+                    if (flag != 0 || !(gt.v[0][0] > 0.0))
+                        good = 0;
+                    jk[0] = C_TAN;
+                    jp[0] = ps;
+                    nj = 1;
+                }
+                if (good) {
+                    /* an interval-certified bound per candidate (mean value form on the face
+                     * selected by the certified derivative signs) */
+                    ub = -1e300;
+                    double best_w = -1.0;
+                    for (int q = 0; q < nj; q++) {
+                        int64_t kq = jk[q];
+                        int amode, hint;
+                        dual A = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, n, &flag,
+                                            WC, RC, LC, cmask, &amode, &hint);
+                        if (flag != 0) {
+                            good = 0;
+                            break;
+                        }
+                        stats[1] += 1;
+                        if (amode == 2)
+                            continue;  /* inadmissible on the whole sub-box: not needed */
+                        if (amode == 1) {
+                            ub = PYMAX(ub, A.v[0][1]);  /* value enclosure over the admissible part */
+                            if (hint >= 0 && zhi[hint] - zlo[hint] > 1e-6 && best_w < 1e6) {
+                                best_w = 1e6;
+                                split_dim = hint;  /* shrink the range of W_m first */
+                            }
+                            continue;
+                        }
+                        double th_c = sign * A.v[n - 1][0];  /* the candidate's angle at the centre */
+                        /* face point: certified monotone dims at their worst face */
+                        double slack = 0.0;
+                        for (int64_t i = 0; i < ndim; i++) {
+                            double glo = A.v[i + 1][0];
+                            double ghi = A.v[i + 1][1];
+                            if (glo > 0.0) {
+                                zf[i] = zhi[i];
+                                gmax[i] = 0.0;
+                            } else if (ghi < 0.0) {
+                                zf[i] = zlo[i];
+                                gmax[i] = 0.0;
+                            } else {
+                                /* anchor this dimension where its mean value slack is least:
+                                 * centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi */
+                                double s_c = PYMAX(-glo, ghi);
+                                double s_h = -2.0 * glo;
+                                double s_l = 2.0 * ghi;
+                                if (s_c <= s_h && s_c <= s_l) {
+                                    zf[i] = zc[i];
+                                    gmax[i] = s_c;
+                                } else if (s_h <= s_l) {
+                                    zf[i] = zhi[i];
+                                    gmax[i] = s_h;
+                                } else {
+                                    zf[i] = zlo[i];
+                                    gmax[i] = s_l;
+                                }
+                                slack += gmax[i];
+                            }
+                        }
+                        for (int64_t i = 0; i < ndim; i++) {
+                            double a0 = fabs(A.v[i + 1][0]), a1 = fabs(A.v[i + 1][1]);
+                            double w = PYMAX(a0, a1);
+                            if (w > best_w && zhi[i] > zlo[i]) {
+                                best_w = w;
+                                split_dim = i;
+                            }
+                        }
+                        /* the candidate at the anchor point, on the branch of the centre (within
+                         * 90 deg of the centre's direction, certified above) */
+                        double af = point_candidate(zf, kq, jp[q], br, phi, gx, gy, md, sp);
+                        if (!isfinite(af)) {
+                            good = 0;
+                            break;
+                        }
+                        double vf = sign * (th_c + k_wrap(af - th_c));
+                        double ubq = PYMIN(A.v[0][1], vf + slack);
+                        /* one free dimension: bound it from both of its faces, with the exact
+                         * values there and the derivative interval [-qn, pn] (two lines) */
+                        int nfree = 0;
+                        int64_t ifree = -1;
+                        for (int64_t i = 0; i < ndim; i++) {
+                            if (!(A.v[i + 1][0] > 0.0 || A.v[i + 1][1] < 0.0)) {
+                                nfree += 1;
+                                ifree = i;
+                            }
+                        }
+                        if (nfree == 1) {
+                            memcpy(zf2, zf, sizeof(double) * ndim);
+                            zf2[ifree] = zlo[ifree];
+                            double am = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, md, sp);
+                            zf2[ifree] = zhi[ifree];
+                            double ap = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, md, sp);
+                            if (isfinite(am) && isfinite(ap)) {
+                                double va = sign * (th_c + k_wrap(am - th_c));
+                                double vb = sign * (th_c + k_wrap(ap - th_c));
+                                double pn = PYMAX(A.v[ifree + 1][1], 0.0);   /* f' <= pn (per unit u) */
+                                double qn = PYMAX(-A.v[ifree + 1][0], 0.0);  /* f' >= -qn */
+                                double us;
+                                if (pn + qn > 0.0)
+                                    us = (vb - va + qn - pn) / (pn + qn);
+                                else
+                                    us = 0.0;
+                                double two;
+                                if (us >= 1.0)
+                                    two = va + 2.0 * pn;
+                                else if (us <= -1.0)
+                                    two = vb + 2.0 * qn;
+                                else
+                                    two = va + pn * (us + 1.0);
+                                double mab = PYMAX(va, vb);
+                                two = PYMAX(two, mab);
+                                ubq = PYMIN(ubq, two);
+                            }
+                        }
+                        if (ubq > ub)
+                            ub = ubq;
+                        /* the exact edge at the face point improves the lower bound */
+                        point_cone(zf, phi, gx, gy, md, sp, pc);
+                        if (pc[6] == K_SPLIT) {
+                            stats[0] += boxes;
+                            *bound = pc[6];
+                            return R_UNCERTIFIED;
+                        }
+                        if (pc[6] != K_OK) {
+                            stats[0] += boxes;
+                            *bound = pc[6];
+                            return R_EMPTY;
+                        }
+                        double lf = ref + k_wrap(pc[0] - ref);
+                        double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
+                        if (sign * ef > L)
+                            L = sign * ef;
+                    }
+                    if (!good || ub < -1e299)
+                        ub = 1e300;
+                }
+            }
+        }
+        if (boxes == 1 && ub > L + tol && nfv > 0)
+            L = line_search(side, ref, L, fv, nfv, 8, phi, gx, gy, md, sp);
+        if (ub <= L + tol) {
+            if (ub > U)
+                U = ub;
+            stats[2] += 1;
+            continue;
+        }
+        /* subdivide */
+        if (split_dim >= 0 && zhi[split_dim] - zlo[split_dim] < 1e-6)
+            split_dim = -1;
+        if (split_dim < 0) {
+            double w = -1.0;
+            for (int64_t i = 0; i < ndim; i++) {
+                if (zhi[i] - zlo[i] > w) {
+                    w = zhi[i] - zlo[i];
+                    split_dim = i;
+                }
+            }
+        }
+        if (zhi[split_dim] - zlo[split_dim] < 1e-9 || top + 2 > budget) {
+            stats[0] += boxes;
+            stats[3] += 1;
+            *bound = 0.0;
+            return R_UNCERTIFIED;
+        }
+        double mid = 0.5 * (zlo[split_dim] + zhi[split_dim]);
+        memcpy(blo + top * ndim, zlo, sizeof(double) * ndim);
+        memcpy(bhi + top * ndim, zhi, sizeof(double) * ndim);
+        bhi[top * ndim + split_dim] = mid;
+        memcpy(blo + (top + 1) * ndim, zlo, sizeof(double) * ndim);
+        memcpy(bhi + (top + 1) * ndim, zhi, sizeof(double) * ndim);
+        blo[(top + 1) * ndim + split_dim] = mid;
+        top += 2;
+    }
+    stats[0] += boxes;
+    *bound = U;
+    return R_OK;
+}
+
+/* Vertex cones (paper eq. 13) and then each edge's certified worst case over the box.
+ *
+ * Returns the code (R_OK, R_EMPTY: an interior point has an empty cone, *st says why;
+ * R_UNCERTIFIED: out of budget or a two-piece cone in the box, returned as empty); out[0],
+ * out[1] = lo, hi and *st a kernel status (OK, or why a vertex cone is empty). */
+int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_batch *b,
+                  double *lo, double *hi, int64_t *status, const k_sound *sp, int64_t *stats,
+                  double *out, int64_t *st)
+{
+    double vlo, vhi;
+    int64_t split;
+    int vst = k_robust_batch(phi, gx, gy, md, b, lo, hi, status, &vlo, &vhi, &split);
+    if (vst != K_OK) {
+        out[0] = NAN;
+        out[1] = NAN;
+        *st = vst;
+        return R_OK;
+    }
+    if (split) {
+        out[0] = NAN;
+        out[1] = NAN;
+        *st = K_SPLIT;
+        return R_UNCERTIFIED;
+    }
+    int64_t ndim = sp->ndim;
+    if (ndim == 0) {
+        out[0] = vlo;
+        out[1] = vhi;
+        *st = K_OK;
+        return R_OK;
+    }
+    double ref = 0.5 * (vlo + vhi);
+    double L0 = -1e300;
+    double L1 = -1e300;
+    int64_t n = b->m;
+    double fv0[NBOX_MAX], fv1[NBOX_MAX];
+    for (int64_t i = 0; i < n; i++) {
+        double lu = ref + k_wrap(lo[i] - ref);
+        double hu = lu + (hi[i] - lo[i]);
+        fv0[i] = lu;
+        fv1[i] = -hu;
+        L0 = PYMAX(L0, lu);
+        L1 = PYMAX(L1, -hu);
+    }
+    /* the box stack of edge_bound, (budget + 2, ndim) lower and upper corners */
+    int64_t rows = sp->budget + 2;
+    double *blo = malloc(sizeof(double) * (size_t)(rows * ndim) * 2);
+    if (blo == NULL) {
+        out[0] = NAN;
+        out[1] = NAN;
+        *st = K_OK;
+        stats[3] += 1;
+        return R_UNCERTIFIED;  /* no memory for the search: not certified (empty, to stay sound) */
+    }
+    double *bhi = blo + rows * ndim;
+    double u0, u1;
+    int code = edge_bound(0, ref, L0, phi, gx, gy, md, sp, fv0, n, stats, blo, bhi, &u0);
+    if (code != R_OK) {
+        free(blo);
+        out[0] = NAN;
+        out[1] = NAN;
+        *st = code == R_EMPTY ? (int64_t)u0 : K_OK;
+        return code;
+    }
+    code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, &u1);
+    free(blo);
+    if (code != R_OK) {
+        out[0] = NAN;
+        out[1] = NAN;
+        *st = code == R_EMPTY ? (int64_t)u1 : K_OK;
+        return code;
+    }
+    /* never wider than the vertex intersection (which the bounds already imply, up to rounding) */
+    double w = ref + k_wrap(vlo - ref);
+    out[0] = PYMAX(u0, w);
+    double w2 = ref + k_wrap(vlo - ref) + (vhi - vlo);
+    out[1] = PYMIN(-u1, w2);
+    *st = K_OK;
+    return R_OK;
+}
