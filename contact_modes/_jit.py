@@ -6,12 +6,14 @@
 - ``native`` (the default): the C ports built by ``pip install`` (:mod:`contact_modes.native`).
   Nothing compiles at run time. When this install has no built library (a build without a C
   compiler), numba runs instead, as with ``numba``.
-- ``auto``: what the ``rrt-inhand`` command line sets: as ``native``, but when numba has to
-  compile (no library, cold numba cache) that is announced once on stderr, "compiling mechanics
-  kernels, first run only", since it then takes about two minutes.
+- ``auto``: the same as ``native`` (the name earlier versions used).
 - ``numba`` (or ``now``): numba's JIT, cached on disk (``__pycache__`` beside the source, or
   numba's user cache dir when that is read-only), compiled on the first call.
 - ``off``: never compile: pure Python, the same results, much slower.
+
+When numba has to compile (no built library, a cold numba cache) and ``CONTACT_MODES_ANNOUNCE=1``
+(which the ``rrt-inhand`` command line sets), that is announced once on stderr, "compiling
+mechanics kernels, first run only", since it then takes about two minutes.
 
 All three give the same bits (``tests/test_native.py``, ``tests/test_cold_start.py``).
 """
@@ -22,7 +24,8 @@ import os
 import sys
 
 ENV = "CONTACT_MODES_JIT"
-NOTICE = ("contact_modes: compiling mechanics kernels, first run only (about a minute; they are "
+ANNOUNCE_ENV = "CONTACT_MODES_ANNOUNCE"
+NOTICE = ("contact_modes: compiling mechanics kernels, first run only (about two minutes; they are "
           "cached on disk for the next runs)")
 MODES = ("native", "auto", "numba", "now", "off")
 _ANNOUNCED = [False]
@@ -68,12 +71,12 @@ def install(g: dict, names: tuple[str, ...], native_names: tuple[str, ...]) -> N
         return
     import numba
 
-    mode = os.environ.get(ENV, "native")
+    announce = os.environ.get(ANNOUNCE_ENV) == "1"
     jit = numba.njit(cache=True, fastmath=False)
     compiled = {name: jit(g[name]) for name in names}
     # kernels called only from other kernels have no cache entry of their own: the cache is
     # cold when none of the module's kernels has one
-    if mode == "auto" and not _ANNOUNCED[0] and not any(_cached(compiled[n]) for n in names):
+    if announce and not _ANNOUNCED[0] and not any(_cached(compiled[n]) for n in names):
         _ANNOUNCED[0] = True
         print(NOTICE, file=sys.stderr, flush=True)
     g.update(compiled)

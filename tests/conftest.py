@@ -2,13 +2,7 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
-
-# kernels compile in process, as they always did, so that no test's stderr carries the
-# cold-start notice (tests/test_cold_start.py asks for the default explicitly)
-os.environ.setdefault("CONTACT_MODES_JIT", "now")
 
 from rrt_inhand import load_scenario
 

@@ -102,10 +102,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 def entry() -> None:
     """Console-script entry: run, flush, and leave without interpreter finalisation, which is
     where the OMPL bindings would print their "nanobind: leaked ..." report (noise, not an
-    error). The command line also lets the mechanics compile their kernels in the background on
-    a cold cache (``CONTACT_MODES_JIT=auto``, see ``contact_modes._jit``). Both are process-wide
-    measures, so they live here and apply to the command line only."""
-    os.environ.setdefault("CONTACT_MODES_JIT", "auto")
+    error). The command line also asks the mechanics to announce on stderr when they have to
+    compile kernels (only without the built C library: numba on a cold cache;
+    ``CONTACT_MODES_ANNOUNCE``, see ``contact_modes._jit``). Both are process-wide measures, so
+    they live here and apply to the command line only."""
+    os.environ.setdefault("CONTACT_MODES_ANNOUNCE", "1")
     try:
         code = main()
     except Exception:  # noqa: BLE001 - a bug: show it, exit 1
