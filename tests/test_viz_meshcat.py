@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import _thread
+import base64
+import json
 import math
 import os
 import re
@@ -20,7 +22,15 @@ import umsgpack
 from rrt_inhand.errors import PlanFormatError, ScenarioError
 from rrt_inhand.formats.tree import SearchTree, tree_from_dict
 from viz.build import build_scene
-from viz.html import static_html, write_plan_html, write_static_html
+from viz.html import (
+    PAGE_NODE,
+    _viewer_js,
+    live_page_html,
+    page_data,
+    static_html,
+    write_plan_html,
+    write_static_html,
+)
 from viz.plan import plan_frames
 from viz.scene import (
     ScenarioGeometry,
@@ -386,9 +396,12 @@ def test_static_html_is_self_contained(tmp_path):
     blobs = re.findall(r'^"([A-Za-z0-9+/=]+)",?$', page, flags=re.M)
     assert len(blobs) == len(scene.commands)
     assert umsgpack.unpackb(__import__("base64").b64decode(blobs[0]))["type"] == "set_property"
-    assert "stick" in page and "solution" in page  # legend
+    data = json.loads(re.search(r"^var RRT_DATA = (.*);$", page, flags=re.M).group(1))
+    assert data["legend"] == [[scene.title, 0]] + [[t, c] for t, c in scene.legend]  # legend
+    assert {"tree: stick", "plan"} <= set(dict(scene.legend))
+    assert page.rstrip().endswith("rrt.start(RRT_DATA, null);\n</script>\n</body>\n</html>")
     out = write_static_html(scene, tmp_path / "p.html", at_time=1.0)
-    assert "anim.seek(1.0)" in out.read_text()
+    assert "rrt.start(RRT_DATA, 1.0);" in out.read_text()
     with pytest.raises(ValueError, match="at_time"):
         static_html(scene, at_time=-1.0)
 
@@ -548,16 +561,26 @@ def test_viewer_starts_serves_and_stops_without_leftovers():
         pid = v.pid
         assert pid in _children(os.getpid())
         v.show(scene)
+        # the project's page, its script from the same server
+        assert v.web_url == v.meshcat_url.replace("/static/", "/rrt-inhand/")
         page = urllib.request.urlopen(v.web_url, timeout=10).read().decode()
-        assert "MeshCat.Viewer" in page and "main.min.js" in page
+        assert page == live_page_html()
+        assert '<script src="/static/main.min.js">' in page and "viewer.connect()" in page
+        js = urllib.request.urlopen(v.meshcat_url + "main.min.js", timeout=10).read()
+        assert js.decode() == _viewer_js()
         # the server keeps the scene for browsers that connect later: per node the object,
-        # the properties set after it, the last transform; the animation at the root
-        held = v.scene_html().count('fetch("data:application/octet-binary;base64,')
+        # the properties set after it, the last transform; the animation at the root; then
+        # the page's data command
+        blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)',
+                           v.scene_html())
+        held = [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
         kinds = [(t, p) for t, p, _ in scene.commands]
         expected = (sum(t in ("set_object", "set_property") for t, _ in kinds)
                     + len({p for t, p in kinds if t == "set_transform"})
                     + sum(t == "set_animation" for t, _ in kinds))
-        assert held == expected
+        assert len(held) == expected + 1
+        assert held[-1] == {"type": "set_property", "path": PAGE_NODE, "property": "data",
+                            "value": page_data(scene)}
         url = v.web_url
     assert not v.running and v.pid is None
     assert not os.path.exists(f"/proc/{pid}")
@@ -603,10 +626,12 @@ def test_live_viewer_page_renders_the_scene(tmp_path):
                         f"--user-data-dir={tmp_path / 'profile'}", "--window-size=800,600",
                         "--virtual-time-budget=5000", f"--screenshot={png}", v.web_url],
                        capture_output=True, timeout=180, check=False)
-    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    # the project's page: the drawing in the pane left of the side column, camera fitted to it
+    view, w, h = page_view(scene)
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)[:h, :w]
     geom = ScenarioGeometry.from_dict(S1)
-    obox = projected_box(scene.view, geom.polygon_world(*geom.start_pose()),
-                         (PURE.object_depth / 2, -PURE.object_depth / 2))
+    obox = projected_box(view, geom.polygon_world(*geom.start_pose()),
+                         (PURE.object_depth / 2, -PURE.object_depth / 2), (w, h))
     assert np.allclose(bbox(mask(img, 0x0000FF)), obox, atol=4)
     assert mask(img, 0x00FF00).sum() > 500
 

@@ -251,10 +251,10 @@ def test_page_reads_out_the_forces_of_the_arrows(s2_scene, tmp_path):
     from viz.html import static_html
 
     page = static_html(s2_scene)
-    m = re.search(r"load_steps: (\[[^\]]*\]), forces: (\[.*?\]\]), gravity: ([0-9.e+-]+) \}",
-                  page)
+    m = re.search(r"^var RRT_DATA = (.*);$", page, flags=re.M)
     assert m, "force read-out data missing"
-    steps, forces, gravity = json.loads(m.group(1)), json.loads(m.group(2)), float(m.group(3))
+    data = json.loads(m.group(1))
+    steps, forces, gravity = data["load_steps"], data["forces"], data["gravity"]
     loads = s2_scene.info["loads"]
     assert steps == sorted(loads)
     for k, f in zip(steps, forces, strict=True):

@@ -6,8 +6,14 @@ interface. :class:`MeshcatViewer` starts the server itself (meshcat's
 ``meshcat.servers.zmqserver`` main with both sockets on 127.0.0.1 only, in its own session
 so a terminal's Ctrl-C reaches only this process), talks to it over one ZMQ REQ socket with timeouts, and
 :meth:`MeshcatViewer.stop` terminates it (then kills it after a grace period) and waits for it,
-so no process is left behind. The browser page is served from meshcat's bundled files; nothing
-is fetched from the internet.
+so no process is left behind.
+
+The page to open is the project's own (:func:`viz.html.live_page_html`, at
+``/rrt-inhand/`` on the same server), not meshcat's ``/static/`` page: the layout of the static
+export (meshcat's Controls panel and the legend in a right column that the drawing never
+extends under, the playback bar below the drawing, the camera fitted to the drawing's pane),
+fed by meshcat's own websocket. Its script comes from meshcat's bundled files on the same
+server; nothing is fetched from the internet.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import zmq
 
 from rrt_inhand.errors import RrtInhandError
 
+from .html import LIVE_PATH, PAGE_NODE, live_page_html, page_data_command
 from .scene import Scene
 
 _URL_LINE = re.compile(r"^(zmq_url|web_url)=(\S+)$")
@@ -35,17 +42,34 @@ HOST = "127.0.0.1"
 # meshcat 0.3.2's server binds its ZMQ socket to tcp://127.0.0.1 (from port 6000) but starts its
 # web server with tornado's ``Application.listen(port)``, whose default address "" means every
 # interface (0.0.0.0 and [::]) although it prints 127.0.0.1. The child runs meshcat's own main()
-# with ``listen`` pinned to loopback.
+# with ``listen`` pinned to loopback, and one more route on its web app: the project's page
+# (read from stdin before the server starts) at LIVE_PATH.
 _SERVER = f"""
+import sys
 import tornado.web
 from meshcat.servers import zmqserver
 
+PAGE = sys.stdin.buffer.read()
 _listen = tornado.web.Application.listen
 
 def _loopback_listen(self, port, address="", **kwargs):
     return _listen(self, port, address={HOST!r}, **kwargs)
 
+class _Page(tornado.web.RequestHandler):
+    def get(self):
+        self.set_header("Content-Type", "text/html; charset=utf-8")
+        self.set_header("Cache-Control", "no-store")
+        self.write(PAGE)
+
+_make_app = zmqserver.ZMQWebSocketBridge.make_app
+
+def _make_app_with_page(self):
+    app = _make_app(self)
+    app.add_handlers(r".*", [({LIVE_PATH!r}, _Page)])
+    return app
+
 tornado.web.Application.listen = _loopback_listen
+zmqserver.ZMQWebSocketBridge.make_app = _make_app_with_page
 zmqserver.main()
 """
 
@@ -62,7 +86,8 @@ def _drain(stream: IO[bytes]) -> None:
 class MeshcatViewer:
     """A meshcat server for one session; use as a context manager or call :meth:`stop`.
 
-    ``timeout`` (s) bounds the server's start-up and each command's reply.
+    ``timeout`` (s) bounds the server's start-up and each command's reply. ``web_url`` is the
+    project's page (open this one), ``meshcat_url`` meshcat's own page on the same server.
     """
 
     def __init__(self, *, timeout: float = 20.0) -> None:
@@ -72,6 +97,7 @@ class MeshcatViewer:
         self._socket: zmq.Socket | None = None
         self.zmq_url: str | None = None
         self.web_url: str | None = None
+        self.meshcat_url: str | None = None
 
     # -- life cycle ----------------------------------------------------------------------------
     def start(self) -> str:
@@ -80,9 +106,15 @@ class MeshcatViewer:
             return str(self.web_url)
         self._proc = subprocess.Popen(
             [sys.executable, "-u", "-c", _SERVER],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
             start_new_session=True)
         atexit.register(self.stop)
+        assert self._proc.stdin is not None
+        try:
+            self._proc.stdin.write(live_page_html().encode("utf-8"))
+            self._proc.stdin.close()
+        except OSError:
+            pass  # the child died at once: reported below as a server that did not start
         urls: dict[str, str] = {}
         assert self._proc.stdout is not None
         reader = threading.Thread(target=self._read_urls, args=(self._proc.stdout, urls),
@@ -96,7 +128,9 @@ class MeshcatViewer:
                               f"{self.timeout:g} s (exit code {code})")
         # keep reading the server's stdout so that it can never block on a full pipe
         threading.Thread(target=_drain, args=(self._proc.stdout,), daemon=True).start()
-        self.zmq_url, self.web_url = urls["zmq_url"], urls["web_url"]
+        self.zmq_url, self.meshcat_url = urls["zmq_url"], urls["web_url"]
+        # meshcat prints http://127.0.0.1:PORT/static/ (its own page)
+        self.web_url = self.meshcat_url.split("/static/")[0].rstrip("/") + LIVE_PATH
         self._context = zmq.Context()
         self._socket = self._context.socket(zmq.REQ)
         self._socket.setsockopt(zmq.LINGER, 0)
@@ -164,10 +198,17 @@ class MeshcatViewer:
             raise ViewerError(f"meshcat server did not answer: {err}") from None
 
     def show(self, scene: Scene) -> None:
-        """Replace what the viewer shows by ``scene`` (browsers connected later get it too)."""
-        delete = umsgpack.packb({"type": "delete", "path": "/meshcat"})
-        frames = [(b"delete", b"/meshcat", delete)]
+        """Replace what the viewer shows by ``scene`` (browsers connected later get it too).
+
+        The page's data command (:func:`viz.html.page_data_command`) goes last: the server
+        sends what it holds in its tree's order, and a node deleted and set again is its
+        root's last child, so a page gets it after the whole scene.
+        """
+        frames = [(b"delete", p.encode(), umsgpack.packb({"type": "delete", "path": p}))
+                  for p in ("/meshcat", PAGE_NODE)]
         frames += [(t.encode(), p.encode(), d) for t, p, d in scene.commands]
+        t, p, d = page_data_command(scene)
+        frames.append((t.encode(), p.encode(), d))
         for f in frames:
             reply = self._request(list(f))
             if reply != b"ok":
@@ -183,7 +224,8 @@ def serve(scene: Scene, *, open_browser: bool = False, out: Callable[[str], None
           poll_seconds: float = 0.5, viewer: MeshcatViewer | None = None) -> None:
     """Show ``scene`` in a local meshcat server and block until Ctrl-C, then stop the server.
 
-    Prints (through ``out``) the URL to open. If the server dies, raises :class:`ViewerError`.
+    Prints (through ``out``) the URL of the page to open (:class:`MeshcatViewer`'s ``web_url``).
+    If the server dies, raises :class:`ViewerError`.
     This backs ``rrt-inhand view PLAN [--tree T.json]``.
     """
     v = viewer or MeshcatViewer()
