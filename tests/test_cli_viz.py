@@ -208,9 +208,11 @@ def test_view_serves_on_localhost_and_stops_cleanly_on_ctrl_c(plan_file):
             m = re.search(r"http://127\.0\.0\.1:\d+/\S*", line)
             url = m.group(0) if m else None
         assert url is not None, "no URL printed within 40 s"
+        assert url.endswith("/rrt-inhand/"), url  # the project's page, not meshcat's /static/
         with urllib.request.urlopen(url, timeout=10) as resp:
             assert resp.status == 200
-            assert b"<html" in resp.read().lower()
+            page = resp.read()
+            assert b"<html" in page.lower() and b'id="rrt-side"' in page
         kids = children_of(proc.pid)
         assert kids and all(alive(k) for k in kids)  # the meshcat server
         proc.send_signal(signal.SIGINT)
