@@ -4,8 +4,8 @@ seeds, and the command line's cold and warm start, printed as tables.
 Run: ``python bench/bench_planning.py [--seeds 20] [--time-limit 10] [--planner rrt]
 [--margin-deg 0.25] [--cold-runs 3] [scenarios...]``.
 Targets (issue 14): S1 and S2 slip / greedy <= 1.1 with least margin >= 0.2 deg on every seed;
-s2-goal-grasp >= 95 % success, median <= 1 s; a first ``plan`` after install (cold numba cache)
-<= 2.5x a warm one end to end. Time is wall-clock per solve, including the greedy reference that
+s2-goal-grasp >= 95 % success, median <= 1 s; a first ``plan`` after install <= 2.5x a warm one
+end to end. Time is wall-clock per solve, including the greedy reference that
 sets the slip budget and the improvement; a machine shared with other jobs makes it noisy.
 """
 
@@ -17,6 +17,7 @@ import os
 import statistics
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
 from pathlib import Path
@@ -61,43 +62,46 @@ def planning_row(name: str, args) -> str:
             f"{max(ratios) if ratios else nan:>9.3f} | {min(margins) if margins else nan:>10.3f} |")
 
 
-def _cli(env: dict, out: Path) -> float:
+def _cli(env: dict, out: Path, cwd: Path = ROOT) -> float:
     cmd = [sys.executable, "-m", "rrt_inhand", "plan", "s1-single-pivot", "--out", str(out)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True, timeout=600)
+    subprocess.run(cmd, env=env, cwd=cwd, check=True, capture_output=True, timeout=900)
     return time.perf_counter() - t0
 
 
-def _wait_for_compiler(cache: Path, timeout: float = 600.0) -> None:
-    """Until the background compiler has stopped writing the cache (no new file for 3 s)."""
-    end = time.monotonic() + timeout
-    last, stable_since = None, time.monotonic()
-    while time.monotonic() < end:
-        files = sorted((p.name, p.stat().st_size) for p in cache.rglob("*.nb*"))
-        if files != last:
-            last, stable_since = files, time.monotonic()
-        elif files and time.monotonic() - stable_since > 3.0:
-            return
-        time.sleep(0.5)
+def _fresh_install(dest: Path) -> Path:
+    """A copy of the committed sources with nothing cached (no ``.pyc``, no numba cache) and
+    the C kernels compiled the way ``pip install`` compiles them (gcc, the pyproject's flags):
+    the state of a machine right after an install. Run from ``dest``, Python imports it."""
+    tree = dest / "src"
+    tree.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True,
+                             capture_output=True, timeout=120).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True, timeout=120)
+    suffix = sysconfig.get_config_var("EXT_SUFFIX")
+    nat = tree / "contact_modes" / "_native"
+    subprocess.run(["gcc", "-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fPIC",
+                    "-shared", str(nat / "kernel.c"), str(nat / "sound.c"), "-o",
+                    str(tree / "contact_modes" / f"_native_lib{suffix}"), "-lm"],
+                   check=True, timeout=300)
+    return tree
 
 
 def start_rows(runs: int) -> list[str]:
-    """End-to-end ``plan s1-single-pivot`` times (s): cold cache (background compile, the
-    default), cold cache compiling in process (``CONTACT_MODES_JIT=now``, the old way), warm."""
+    """End-to-end ``plan s1-single-pivot`` times (s): the first run after an install (the C
+    kernels, nothing cached), the same with numba on a cold cache (``CONTACT_MODES_JIT=numba``,
+    what a build without a C compiler gets), and a warm run; then ``rrt-inhand --help``."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "p.json"
-        base = dict(os.environ)
-        cold, cold_now = [], []
+        base = {k: v for k, v in os.environ.items() if k != "CONTACT_MODES_JIT"}
+        first, numba_cold = [], []
         for i in range(runs):
-            cache = Path(tmp) / f"cache{i}"
-            cold.append(_cli({**base, "NUMBA_CACHE_DIR": str(cache)}, out))
-            _wait_for_compiler(cache)
-            cache_now = Path(tmp) / f"cache-now{i}"
-            cold_now.append(_cli({**base, "NUMBA_CACHE_DIR": str(cache_now),
-                                  "CONTACT_MODES_JIT": "now"}, out))
-        warm_cache = Path(tmp) / "cache0"
-        warm = [_cli({**base, "NUMBA_CACHE_DIR": str(warm_cache)}, out) for _ in range(runs)]
+            tree = _fresh_install(Path(tmp) / f"install{i}")
+            first.append(_cli({**base, "NUMBA_CACHE_DIR": str(Path(tmp) / f"nc{i}")}, out, tree))
+            numba_cold.append(_cli({**base, "NUMBA_CACHE_DIR": str(Path(tmp) / f"nb{i}"),
+                                    "CONTACT_MODES_JIT": "numba"}, out, tree))
+        warm = [_cli(base, out) for _ in range(runs)]
         help_t = []
         for _ in range(runs):
             t0 = time.perf_counter()
@@ -105,7 +109,7 @@ def start_rows(runs: int) -> list[str]:
                            capture_output=True, timeout=60)
             help_t.append(time.perf_counter() - t0)
     w = statistics.median(warm)
-    for label, ts in (("cold (background compile)", cold), ("cold, compile in process", cold_now),
+    for label, ts in (("first run after install", first), ("numba, cold cache", numba_cold),
                       ("warm", warm), ("rrt-inhand --help", help_t)):
         m = statistics.median(ts)
         rows.append(f"| {label:<26} | {m:>8.2f} | {max(ts):>6.2f} | {m / w:>8.2f} |")
