@@ -236,8 +236,9 @@ def direction_ellipse(G, w1, w2, e, tau, arc, dell):
         dell[6 + i] = om * wm
 
 
-def _seg_range(dell, a, b, res):
-    """Unwrapped direction-angle range over th in [a, b]: res = (lo, hi)."""
+def seg_range(dell, a, b, res):
+    """Unwrapped direction-angle range over th in [a, b]: res (4,) = lo, hi and the th of the
+    min and of the max."""
     dcx, dcy, ux, uy, vx, vy = dell[0], dell[1], dell[2], dell[3], dell[4], dell[5]
     # interior extremes: (d_c x V) cos - (d_c x U) sin + U x V = 0
     cA = dcx * vy - dcy * vx
@@ -264,6 +265,8 @@ def _seg_range(dell, a, b, res):
     cum = 0.0
     lo = 0.0
     hi = 0.0
+    tlo = pts[0]
+    thi = pts[0]
     for i in range(1, 4):
         if pts[i] <= pts[i - 1]:
             continue
@@ -285,12 +288,18 @@ def _seg_range(dell, a, b, res):
         elif sg < 0.0 and dl > 0.0:
             dl -= TWO_PI
         cum += dl
-        lo = min(lo, cum)
-        hi = max(hi, cum)
+        if cum < lo:
+            lo = cum
+            tlo = pts[i]
+        if cum > hi:
+            hi = cum
+            thi = pts[i]
         px = qx
         py = qy
     res[0] = a0 + lo
     res[1] = a0 + hi
+    res[2] = tlo
+    res[3] = thi
 
 
 def admissible_pieces(arc, dell, pieces):
@@ -340,13 +349,13 @@ def cone_from_loads(L, tau, res, work):
     n = admissible_pieces(arc, dell, pieces)
     if n == 0:
         return EMPTY
-    r = np.empty(2)
-    _seg_range(dell, pieces[0, 0], pieces[0, 1], r)
+    r = np.empty(4)
+    seg_range(dell, pieces[0, 0], pieces[0, 1], r)
     lo = r[0]
     hi = r[1]
     status = OK
     if n == 2:
-        _seg_range(dell, pieces[1, 0], pieces[1, 1], r)
+        seg_range(dell, pieces[1, 0], pieces[1, 1], r)
         lo2 = r[0]
         hi2 = r[1]
         # try to join the two direction arcs on the circle
@@ -483,7 +492,7 @@ def _maybe_jit():
     from .native import KERNEL_WRAPPERS
 
     install(globals(), ("_wrap", "_mod2pi", "_trig_roots", "contact_geometry", "loads", "arc_setup",
-                        "direction_ellipse", "_seg_range", "admissible_pieces", "cone_from_loads",
+                        "direction_ellipse", "seg_range", "admissible_pieces", "cone_from_loads",
                         "cone_slide1", "cones_batch", "intersect_batch", "robust_batch"),
             KERNEL_WRAPPERS)
 

@@ -163,7 +163,7 @@ def direction_ellipse(G, w1, w2, e, tau, arc, dell):
                                _ptr(dell))
 
 
-def _seg_range(dell, a, b, res):
+def seg_range(dell, a, b, res):
     load().k_seg_range(_ptr(dell), float(a), float(b), _ptr(res))
 
 
@@ -252,7 +252,7 @@ def sound_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snorm
     return p.sound_batch(float(phi), float(gx), float(gy))
 
 
-KERNEL_WRAPPERS = ("contact_geometry", "loads", "arc_setup", "direction_ellipse", "_seg_range",
+KERNEL_WRAPPERS = ("contact_geometry", "loads", "arc_setup", "direction_ellipse", "seg_range",
                    "admissible_pieces", "cone_from_loads", "cone_slide1", "cones_batch",
                    "intersect_batch", "robust_batch")
 SOUND_WRAPPERS = ("sound_batch",)

@@ -540,70 +540,6 @@ def angle_dual(dx, dy, ux, uy, th_a, sign, flag):
 # exact cone at one point, with the kind and arc position of each edge
 # ------------------------------------------------------------------------------------------
 
-def _seg_range_arg(dell, a, b, res):
-    """As _kernel._seg_range, and res[2], res[3] = th of the min and max."""
-    dcx, dcy, ux, uy, vx, vy = dell[0], dell[1], dell[2], dell[3], dell[4], dell[5]
-    cA = dcx * vy - dcy * vx
-    cB = -(dcx * uy - dcy * ux)
-    cC = ux * vy - uy * vx
-    nr, r1, r2 = K._trig_roots(cC, cA, cB)
-    pts = np.empty(4)
-    pts[0] = a
-    pts[1] = b
-    pts[2] = b
-    pts[3] = b
-    if nr == 2:
-        for idx in range(2):
-            r = r1 if idx == 0 else r2
-            x = a + K._mod2pi(r - a)
-            if x < b:
-                pts[2 + idx] = x
-    pts.sort()
-    ca = math.cos(pts[0])
-    sa = math.sin(pts[0])
-    px = dcx + ux * ca + vx * sa
-    py = dcy + uy * ca + vy * sa
-    a0 = math.atan2(py, px)
-    cum = 0.0
-    lo = 0.0
-    hi = 0.0
-    tlo = pts[0]
-    thi = pts[0]
-    for i in range(1, 4):
-        if pts[i] <= pts[i - 1]:
-            continue
-        ci = math.cos(pts[i])
-        si = math.sin(pts[i])
-        qx = dcx + ux * ci + vx * si
-        qy = dcy + uy * ci + vy * si
-        dl = math.atan2(px * qy - py * qx, px * qx + py * qy)
-        m = 0.5 * (pts[i] + pts[i - 1])
-        cm = math.cos(m)
-        sm = math.sin(m)
-        mx = dcx + ux * cm + vx * sm
-        my = dcy + uy * cm + vy * sm
-        tx = -ux * sm + vx * cm
-        ty = -uy * sm + vy * cm
-        sg = mx * ty - my * tx
-        if sg > 0.0 and dl < 0.0:
-            dl += K.TWO_PI
-        elif sg < 0.0 and dl > 0.0:
-            dl -= K.TWO_PI
-        cum += dl
-        if cum < lo:
-            lo = cum
-            tlo = pts[i]
-        if cum > hi:
-            hi = cum
-            thi = pts[i]
-        px = qx
-        py = qy
-    res[0] = a0 + lo
-    res[1] = a0 + hi
-    res[2] = tlo
-    res[3] = thi
-
-
 def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
                     snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc):
     """Direction angle (atan2, rad) of candidate kd at the point z, in floats: the same
@@ -735,7 +671,7 @@ def point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, sno
     if npc == 2:
         out[6] = K.SPLIT
         return
-    _seg_range_arg(dell, pieces[0, 0], pieces[0, 1], res)
+    K.seg_range(dell, pieces[0, 0], pieces[0, 1], res)
     out[0] = res[0]
     out[1] = res[1]
     th0 = arc[6]
@@ -1398,7 +1334,7 @@ def _maybe_jit():
                  "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
                  "_contact", "_cross_m", "model", "_gravity_c", "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
-                 "angle_dual", "_seg_range_arg", "point_candidate", "point_cone", "_cand_dir",
+                 "angle_dual", "point_candidate", "point_cone", "_cand_dir",
                  "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)
 

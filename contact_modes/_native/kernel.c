@@ -267,7 +267,7 @@ void k_seg_range(const double *dell, double a, double b, double *res)
     double px = dcx + ux * ca + vx * sa;
     double py = dcy + uy * ca + vy * sa;
     double a0 = atan2(py, px);
-    double cum = 0.0, lo = 0.0, hi = 0.0;
+    double cum = 0.0, lo = 0.0, hi = 0.0, tlo = pts[0], thi = pts[0];
     for (int i = 1; i < 4; i++) {
         if (pts[i] <= pts[i - 1])
             continue;
@@ -289,13 +289,21 @@ void k_seg_range(const double *dell, double a, double b, double *res)
         else if (sg < 0.0 && dl > 0.0)
             dl -= K_TWO_PI;
         cum += dl;
-        lo = PYMIN(lo, cum);
-        hi = PYMAX(hi, cum);
+        if (cum < lo) {
+            lo = cum;
+            tlo = pts[i];
+        }
+        if (cum > hi) {
+            hi = cum;
+            thi = pts[i];
+        }
         px = qx;
         py = qy;
     }
     res[0] = a0 + lo;
     res[1] = a0 + hi;
+    res[2] = tlo;
+    res[3] = thi;
 }
 
 int k_admissible_pieces(const double *arc, const double *dell, double *pieces)
@@ -337,7 +345,7 @@ int k_admissible_pieces(const double *arc, const double *dell, double *pieces)
 
 int k_cone_from_loads(const double *L, const double *tau, double *res)
 {
-    double arc[10], dell[12], pieces[4], r[2];
+    double arc[10], dell[12], pieces[4], r[4];
     int st = k_arc_setup(L, L + 3, L + 6, tau, arc);
     if (st != K_OK)
         return st;

@@ -72,7 +72,8 @@ int k_arc_setup(const double *G, const double *w1, const double *w2, const doubl
                 double *arc /* (10) */);
 void k_direction_ellipse(const double *G, const double *w1, const double *w2, const double *e,
                          const double *tau, const double *arc, double *dell /* (12) */);
-void k_seg_range(const double *dell, double a, double b, double *res /* (2) */);
+/* seg_range: res (4) = lo, hi (unwrapped) and the th of the min and of the max */
+void k_seg_range(const double *dell, double a, double b, double *res /* (4) */);
 int k_admissible_pieces(const double *arc, const double *dell, double *pieces /* (2,2) */);
 /* cone_from_loads (work scratch is internal) */
 int k_cone_from_loads(const double *L, const double *tau, double *res /* (2) */);
