@@ -4,7 +4,9 @@
  *
  * Every function mirrors the Python function of the same name, operation for operation and in
  * the same order, so that results are the same bits as the numba kernels (built with
- * -ffp-contract=off, no -ffast-math). See kernel.h for the contract (k_sound_batch).
+ * -ffp-contract=off, no -ffast-math). See kernel.h for the contract (k_sound_batch). Nested
+ * dual expressions of the Python source are written as a sequence of calls on temporaries; the
+ * Python expression is quoted above each sequence.
  *
  * Notation (MECHANICS.md 3-5): box coordinates z in [-1, 1]^D; per point the cone is
  * [lo(z), hi(z)]. The lower edge's worst case is max_z lo(z), the upper edge's min_z hi(z); we
@@ -18,7 +20,9 @@
  * rounding (docs/robust-cones.md, assumption A1).
  *
  * Here a dual is a fixed-size struct (no allocation in the hot path) of NMAX rows of which the
- * first n = D + 2 are used; n is passed explicitly.
+ * first n = D + 2 are used; n is passed explicitly. The operations write their result through
+ * the last argument: the elementwise ones (d_add, d_sub, d_scale, d_addc, d_meet) may write over
+ * an operand, the others (restrict) may not.
  */
 
 #include <math.h>
@@ -26,6 +30,12 @@
 #include <string.h>
 
 #include "kernel.h"
+
+/* GCC cannot see that n = D + 2 >= 3 and warns that rows of the duals "may be used
+ * uninitialized"; they are all set. */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #ifndef PYMIN
 /* Python's min(a, b) / max(a, b) for two floats (numba's too): the first argument unless the
@@ -65,18 +75,18 @@
 #define S_VT 12    /* 12..13 slide-signed tangential EMS velocities (two sliding contacts) */
 #define S_T 14     /* 14..15 slide * t (one sliding contact) */
 #define NSLOT 16
+/* Two derived slots, computed once per sub-box by model() where sound.py recomputes them in
+ * every psi_W / _gravity_c call (the same operations on the same M, so the same values):
+ * it3 = d_scale(M[S_IF], 1 / kappa^2) and c = _gravity_c(M). */
+#define S_IT3 16
+#define S_CC 17
+#define NSLOT_ALL 18
 
 #define SB_PI 3.141592653589793  /* math.pi */
 
 typedef struct {
     double v[NMAX][2];
 } dual;
-
-/* Duals are copied whole while only their first n rows are set: the copies of the unused rows
- * are harmless, so the warning about them is off. */
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
 
 /* ------------------------------------------------------------------------------------------
  * interval arithmetic (no directed rounding: see docs/robust-cones.md, "floating point")
@@ -109,92 +119,92 @@ static inline void _tighten(dual *out, int n)
         out->v[0][1] = c + sm;
 }
 
-static inline dual d_const(double c, int n)
+static inline void d_const(double c, int n, dual *out)
 {
-    dual out;
     for (int i = 0; i < n; i++) {
-        out.v[i][0] = 0.0;
-        out.v[i][1] = 0.0;
+        out->v[i][0] = 0.0;
+        out->v[i][1] = 0.0;
     }
-    out.v[0][0] = c;
-    out.v[0][1] = c;
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    return out;
+    out->v[0][0] = c;
+    out->v[0][1] = c;
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
 }
 
-static inline dual d_add(dual a, dual b, int n)
+static inline void d_copy(const dual *a, int n, dual *out)
 {
-    dual out;
-    for (int i = 0; i < n; i++) {
-        out.v[i][0] = a.v[i][0] + b.v[i][0];
-        out.v[i][1] = a.v[i][1] + b.v[i][1];
-    }
-    return out;
+    memcpy(out->v, a->v, sizeof(double) * 2 * (size_t)n);
 }
 
-static inline dual d_sub(dual a, dual b, int n)
+/* a + b */
+static inline void d_add(const dual *a, const dual *b, int n, dual *out)
 {
-    dual out;
     for (int i = 0; i < n; i++) {
-        out.v[i][0] = a.v[i][0] - b.v[i][1];
-        out.v[i][1] = a.v[i][1] - b.v[i][0];
+        out->v[i][0] = a->v[i][0] + b->v[i][0];
+        out->v[i][1] = a->v[i][1] + b->v[i][1];
     }
-    double c = a.v[n - 1][0] - b.v[n - 1][0];
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    return out;
 }
 
-static inline dual d_scale(dual a, double k, int n)
+static inline void d_sub(const dual *a, const dual *b, int n, dual *out)
 {
-    dual out;
+    double c = a->v[n - 1][0] - b->v[n - 1][0];
+    for (int i = 0; i < n - 1; i++) {
+        double x0 = a->v[i][0] - b->v[i][1];
+        double x1 = a->v[i][1] - b->v[i][0];
+        out->v[i][0] = x0;
+        out->v[i][1] = x1;
+    }
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
+}
+
+static inline void d_scale(const dual *a, double k, int n, dual *out)
+{
+    double c = a->v[n - 1][0] * k;
     if (k >= 0.0) {
-        for (int i = 0; i < n; i++) {
-            out.v[i][0] = a.v[i][0] * k;
-            out.v[i][1] = a.v[i][1] * k;
+        for (int i = 0; i < n - 1; i++) {
+            out->v[i][0] = a->v[i][0] * k;
+            out->v[i][1] = a->v[i][1] * k;
         }
     } else {
-        for (int i = 0; i < n; i++) {
-            out.v[i][0] = a.v[i][1] * k;
-            out.v[i][1] = a.v[i][0] * k;
+        for (int i = 0; i < n - 1; i++) {
+            double x0 = a->v[i][1] * k;
+            double x1 = a->v[i][0] * k;
+            out->v[i][0] = x0;
+            out->v[i][1] = x1;
         }
     }
-    double c = a.v[n - 1][0] * k;
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    return out;
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
 }
 
-static inline dual d_addc(dual a, double c, int n)
+static inline void d_addc(const dual *a, double c, int n, dual *out)
 {
-    dual out = a;
-    out.v[0][0] += c;
-    out.v[0][1] += c;
-    out.v[n - 1][0] += c;
-    out.v[n - 1][1] += c;
-    return out;
+    if (out != a)
+        d_copy(a, n, out);
+    out->v[0][0] += c;
+    out->v[0][1] += c;
+    out->v[n - 1][0] += c;
+    out->v[n - 1][1] += c;
 }
 
-static dual d_mul(dual a, dual b, int n)
+static void d_mul(const dual *restrict a, const dual *restrict b, int n, dual *restrict out)
 {
-    dual out;
     double lo, hi;
-    _imul(a.v[0][0], a.v[0][1], b.v[0][0], b.v[0][1], &lo, &hi);
-    out.v[0][0] = lo;
-    out.v[0][1] = hi;
+    _imul(a->v[0][0], a->v[0][1], b->v[0][0], b->v[0][1], &lo, &hi);
+    out->v[0][0] = lo;
+    out->v[0][1] = hi;
     for (int i = 1; i < n - 1; i++) {
         double l1, h1, l2, h2;
-        _imul(a.v[0][0], a.v[0][1], b.v[i][0], b.v[i][1], &l1, &h1);
-        _imul(a.v[i][0], a.v[i][1], b.v[0][0], b.v[0][1], &l2, &h2);
-        out.v[i][0] = l1 + l2;
-        out.v[i][1] = h1 + h2;
+        _imul(a->v[0][0], a->v[0][1], b->v[i][0], b->v[i][1], &l1, &h1);
+        _imul(a->v[i][0], a->v[i][1], b->v[0][0], b->v[0][1], &l2, &h2);
+        out->v[i][0] = l1 + l2;
+        out->v[i][1] = h1 + h2;
     }
-    double c = a.v[n - 1][0] * b.v[n - 1][0];
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    _tighten(&out, n);
-    return out;
+    double c = a->v[n - 1][0] * b->v[n - 1][0];
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
+    _tighten(out, n);
 }
 
 static inline void _isq(double lo, double hi, double *rlo, double *rhi)
@@ -214,114 +224,111 @@ static inline void _isq(double lo, double hi, double *rlo, double *rhi)
     *rhi = PYMAX(l2, h2);
 }
 
-static dual d_sq(dual a, int n)
+static void d_sq(const dual *restrict a, int n, dual *restrict out)
 {
-    dual out;
     double lo, hi;
-    _isq(a.v[0][0], a.v[0][1], &lo, &hi);
-    out.v[0][0] = lo;
-    out.v[0][1] = hi;
+    _isq(a->v[0][0], a->v[0][1], &lo, &hi);
+    out->v[0][0] = lo;
+    out->v[0][1] = hi;
     for (int i = 1; i < n - 1; i++) {
         double l1, h1;
-        _imul(a.v[0][0], a.v[0][1], a.v[i][0], a.v[i][1], &l1, &h1);
-        out.v[i][0] = 2.0 * l1;
-        out.v[i][1] = 2.0 * h1;
+        _imul(a->v[0][0], a->v[0][1], a->v[i][0], a->v[i][1], &l1, &h1);
+        out->v[i][0] = 2.0 * l1;
+        out->v[i][1] = 2.0 * h1;
     }
-    double c = a.v[n - 1][0] * a.v[n - 1][0];
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    _tighten(&out, n);
-    return out;
+    double c = a->v[n - 1][0] * a->v[n - 1][0];
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
+    _tighten(out, n);
 }
 
-static dual d_recip(dual a, int n, int *flag)
+static void d_recip(const dual *restrict a, int n, int *flag, dual *restrict out)
 {
-    dual out;
-    double lo = a.v[0][0];
-    double hi = a.v[0][1];
+    double lo = a->v[0][0];
+    double hi = a->v[0][1];
     if (!(lo > 0.0 || hi < 0.0)) {
         *flag = 1;
-        return d_const(1.0, n);
+        d_const(1.0, n, out);
+        return;
     }
-    out.v[0][0] = 1.0 / hi;
-    out.v[0][1] = 1.0 / lo;
+    out->v[0][0] = 1.0 / hi;
+    out->v[0][1] = 1.0 / lo;
     double q2lo, q2hi;
-    _isq(out.v[0][0], out.v[0][1], &q2lo, &q2hi);  /* 1 / v^2 */
+    _isq(out->v[0][0], out->v[0][1], &q2lo, &q2hi);  /* 1 / v^2 */
     for (int i = 1; i < n - 1; i++) {
         double l1, h1;
-        _imul(a.v[i][0], a.v[i][1], q2lo, q2hi, &l1, &h1);
-        out.v[i][0] = -h1;
-        out.v[i][1] = -l1;
+        _imul(a->v[i][0], a->v[i][1], q2lo, q2hi, &l1, &h1);
+        out->v[i][0] = -h1;
+        out->v[i][1] = -l1;
     }
-    double c = 1.0 / a.v[n - 1][0];
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    _tighten(&out, n);
-    return out;
+    double c = 1.0 / a->v[n - 1][0];
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
+    _tighten(out, n);
 }
 
-static inline dual d_div(dual a, dual b, int n, int *flag)
+static void d_div(const dual *restrict a, const dual *restrict b, int n, int *flag,
+                  dual *restrict out)
 {
-    return d_mul(a, d_recip(b, n, flag), n);
+    dual r;
+    d_recip(b, n, flag, &r);
+    d_mul(a, &r, n, out);
 }
 
-static dual d_sqrt(dual a, int n, int *flag)
+static void d_sqrt(const dual *restrict a, int n, int *flag, dual *restrict out)
 {
-    dual out;
-    double lo = a.v[0][0];
-    double hi = a.v[0][1];
+    double lo = a->v[0][0];
+    double hi = a->v[0][1];
     if (!(lo > 0.0)) {
         *flag = 1;
-        return d_const(1.0, n);
+        d_const(1.0, n, out);
+        return;
     }
-    out.v[0][0] = sqrt(lo);
-    out.v[0][1] = sqrt(hi);
-    double klo = 0.5 / out.v[0][1];
-    double khi = 0.5 / out.v[0][0];
+    out->v[0][0] = sqrt(lo);
+    out->v[0][1] = sqrt(hi);
+    double klo = 0.5 / out->v[0][1];
+    double khi = 0.5 / out->v[0][0];
     for (int i = 1; i < n - 1; i++) {
         double l1, h1;
-        _imul(a.v[i][0], a.v[i][1], klo, khi, &l1, &h1);
-        out.v[i][0] = l1;
-        out.v[i][1] = h1;
+        _imul(a->v[i][0], a->v[i][1], klo, khi, &l1, &h1);
+        out->v[i][0] = l1;
+        out->v[i][1] = h1;
     }
-    double c = sqrt(a.v[n - 1][0]);
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    _tighten(&out, n);
-    return out;
+    double c = sqrt(a->v[n - 1][0]);
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
+    _tighten(out, n);
 }
 
-static dual d_atan(dual a, int n)
+static void d_atan(const dual *restrict a, int n, dual *restrict out)
 {
-    dual out;
-    out.v[0][0] = atan(a.v[0][0]);
-    out.v[0][1] = atan(a.v[0][1]);
+    out->v[0][0] = atan(a->v[0][0]);
+    out->v[0][1] = atan(a->v[0][1]);
     double s2lo, s2hi;
-    _isq(a.v[0][0], a.v[0][1], &s2lo, &s2hi);
+    _isq(a->v[0][0], a->v[0][1], &s2lo, &s2hi);
     double klo = 1.0 / (1.0 + s2hi);
     double khi = 1.0 / (1.0 + s2lo);
     for (int i = 1; i < n - 1; i++) {
         double l1, h1;
-        _imul(a.v[i][0], a.v[i][1], klo, khi, &l1, &h1);
-        out.v[i][0] = l1;
-        out.v[i][1] = h1;
+        _imul(a->v[i][0], a->v[i][1], klo, khi, &l1, &h1);
+        out->v[i][0] = l1;
+        out->v[i][1] = h1;
     }
-    double c = atan(a.v[n - 1][0]);
-    out.v[n - 1][0] = c;
-    out.v[n - 1][1] = c;
-    _tighten(&out, n);
-    return out;
+    double c = atan(a->v[n - 1][0]);
+    out->v[n - 1][0] = c;
+    out->v[n - 1][1] = c;
+    _tighten(out, n);
 }
 
 /* Intersection of two enclosures of the same function. */
-static inline dual d_meet(dual a, dual b, int n)
+static inline void d_meet(const dual *a, const dual *b, int n, dual *out)
 {
-    dual out = a;
     for (int i = 0; i < n; i++) {
-        out.v[i][0] = PYMAX(a.v[i][0], b.v[i][0]);
-        out.v[i][1] = PYMIN(a.v[i][1], b.v[i][1]);
+        double x0 = PYMAX(a->v[i][0], b->v[i][0]);
+        double x1 = PYMIN(a->v[i][1], b->v[i][1]);
+        out->v[i][0] = x0;
+        out->v[i][1] = x1;
     }
-    return out;
 }
 
 /* ------------------------------------------------------------------------------------------
@@ -330,79 +337,120 @@ static inline dual d_meet(dual a, dual b, int n)
 
 /* Base parameter k over the sub-box: nominal + half-width * z of its dimension. Derivatives are
  * with respect to the local coordinates u = (z - centre) / radius in [-1, 1]. */
-static dual _bvar(int64_t k, const k_sound *sp, const double *zlo, const double *zhi, int n)
+static void _bvar(int64_t k, const k_sound *sp, const double *zlo, const double *zhi, int n,
+                  dual *out)
 {
-    dual out;
     for (int i = 0; i < n; i++) {
-        out.v[i][0] = 0.0;
-        out.v[i][1] = 0.0;
+        out->v[i][0] = 0.0;
+        out->v[i][1] = 0.0;
     }
     const double *base0 = sp->base0, *bhw = sp->bhw;
     int64_t j = sp->bdim[k];
     if (j < 0) {
-        out.v[0][0] = base0[k];
-        out.v[0][1] = base0[k];
-        out.v[n - 1][0] = base0[k];
-        out.v[n - 1][1] = base0[k];
+        out->v[0][0] = base0[k];
+        out->v[0][1] = base0[k];
+        out->v[n - 1][0] = base0[k];
+        out->v[n - 1][1] = base0[k];
     } else {
-        out.v[0][0] = base0[k] + bhw[k] * zlo[j];
-        out.v[0][1] = base0[k] + bhw[k] * zhi[j];
+        out->v[0][0] = base0[k] + bhw[k] * zlo[j];
+        out->v[0][1] = base0[k] + bhw[k] * zhi[j];
         double g = bhw[k] * 0.5 * (zhi[j] - zlo[j]);
-        out.v[j + 1][0] = g;
-        out.v[j + 1][1] = g;
+        out->v[j + 1][0] = g;
+        out->v[j + 1][1] = g;
         double c = base0[k] + bhw[k] * 0.5 * (zlo[j] + zhi[j]);
-        out.v[n - 1][0] = c;
-        out.v[n - 1][1] = c;
+        out->v[n - 1][0] = c;
+        out->v[n - 1][1] = c;
     }
-    return out;
 }
 
 /* Duals of the world lever arm r, inward normal n and mu of contact j (see
  * _kernel.contact_geometry). Base layout: 0 gx, 1 gy, 2 cx, 3 cy, 4 m, 5 mu_g, 6 N_g,
  * 7.. vertices (x, y), then surface mus, then corner mus. */
-static void _contact(int64_t j, double c, double s, dual gxd, dual gyd, const k_mode *md,
-                     const k_sound *sp, const double *zlo, const double *zhi, int n, int *flag,
-                     dual *rx, dual *ry, dual *nx, dual *ny, dual *mu)
+static void _contact(int64_t j, double c, double s, const dual *gxd, const dual *gyd,
+                     const k_mode *md, const k_sound *sp, const double *zlo, const double *zhi,
+                     int n, int *flag, dual *rx, dual *ry, dual *nx, dual *ny, dual *mu)
 {
     int64_t nv = sp->nv, ns = sp->ns;
-    dual px, py;
+    dual px, py, t1, t2, t3;
     if (md->ctype[j] == 0) {
         int64_t k = md->cidx[j];
-        px = _bvar(7 + 2 * k, sp, zlo, zhi, n);
-        py = _bvar(8 + 2 * k, sp, zlo, zhi, n);
-        *nx = d_const(md->snormal[2 * j], n);
-        *ny = d_const(md->snormal[2 * j + 1], n);
-        *mu = _bvar(7 + 2 * nv + md->eidx[j], sp, zlo, zhi, n);
+        _bvar(7 + 2 * k, sp, zlo, zhi, n, &px);
+        _bvar(8 + 2 * k, sp, zlo, zhi, n, &py);
+        d_const(md->snormal[2 * j], n, nx);
+        d_const(md->snormal[2 * j + 1], n, ny);
+        _bvar(7 + 2 * nv + md->eidx[j], sp, zlo, zhi, n, mu);
     } else {
         int64_t k = md->cidx[j];
         int64_t k2 = (k + 1) % nv;
-        dual ax = _bvar(7 + 2 * k, sp, zlo, zhi, n);
-        dual ay = _bvar(8 + 2 * k, sp, zlo, zhi, n);
-        dual bx = _bvar(7 + 2 * k2, sp, zlo, zhi, n);
-        dual by = _bvar(8 + 2 * k2, sp, zlo, zhi, n);
-        dual dx = d_sub(bx, ax, n);
-        dual dy = d_sub(by, ay, n);
-        dual il = d_recip(d_sqrt(d_add(d_sq(dx, n), d_sq(dy, n), n), n, flag), n, flag);
-        dual ux = d_mul(dx, il, n);
-        dual uy = d_mul(dy, il, n);
-        px = d_add(ax, d_scale(ux, md->along[j], n), n);
-        py = d_add(ay, d_scale(uy, md->along[j], n), n);
-        *nx = d_sub(d_scale(uy, -c, n), d_scale(ux, s, n), n);
-        *ny = d_sub(d_scale(ux, c, n), d_scale(uy, s, n), n);
-        *mu = _bvar(7 + 2 * nv + ns + md->eidx[j], sp, zlo, zhi, n);
+        dual ax, ay, bx, by, dx, dy, il, ux, uy;
+        _bvar(7 + 2 * k, sp, zlo, zhi, n, &ax);
+        _bvar(8 + 2 * k, sp, zlo, zhi, n, &ay);
+        _bvar(7 + 2 * k2, sp, zlo, zhi, n, &bx);
+        _bvar(8 + 2 * k2, sp, zlo, zhi, n, &by);
+        d_sub(&bx, &ax, n, &dx);
+        d_sub(&by, &ay, n, &dy);
+        /* il = d_recip(d_sqrt(d_add(d_sq(dx), d_sq(dy)), flag), flag) */
+        d_sq(&dx, n, &t1);
+        d_sq(&dy, n, &t2);
+        d_add(&t1, &t2, n, &t1);
+        d_sqrt(&t1, n, flag, &t3);
+        d_recip(&t3, n, flag, &il);
+        d_mul(&dx, &il, n, &ux);
+        d_mul(&dy, &il, n, &uy);
+        /* px = d_add(ax, d_scale(ux, along[j])); py likewise */
+        d_scale(&ux, md->along[j], n, &t1);
+        d_add(&ax, &t1, n, &px);
+        d_scale(&uy, md->along[j], n, &t1);
+        d_add(&ay, &t1, n, &py);
+        /* nx = d_sub(d_scale(uy, -c), d_scale(ux, s)) */
+        d_scale(&uy, -c, n, &t1);
+        d_scale(&ux, s, n, &t2);
+        d_sub(&t1, &t2, n, nx);
+        /* ny = d_sub(d_scale(ux, c), d_scale(uy, s)) */
+        d_scale(&ux, c, n, &t1);
+        d_scale(&uy, s, n, &t2);
+        d_sub(&t1, &t2, n, ny);
+        _bvar(7 + 2 * nv + ns + md->eidx[j], sp, zlo, zhi, n, mu);
     }
-    dual dxp = d_sub(px, gxd, n);
-    dual dyp = d_sub(py, gyd, n);
-    *rx = d_sub(d_scale(dxp, c, n), d_scale(dyp, s, n), n);
-    *ry = d_add(d_scale(dxp, s, n), d_scale(dyp, c, n), n);
+    dual dxp, dyp;
+    d_sub(&px, gxd, n, &dxp);
+    d_sub(&py, gyd, n, &dyp);
+    /* rx = d_sub(d_scale(dxp, c), d_scale(dyp, s)) */
+    d_scale(&dxp, c, n, &t1);
+    d_scale(&dyp, s, n, &t2);
+    d_sub(&t1, &t2, n, rx);
+    /* ry = d_add(d_scale(dxp, s), d_scale(dyp, c)) */
+    d_scale(&dxp, s, n, &t1);
+    d_scale(&dyp, c, n, &t2);
+    d_add(&t1, &t2, n, ry);
 }
 
-static inline dual _cross_m(dual rx, dual ry, dual fx, dual fy, int n)
+static void _cross_m(const dual *rx, const dual *ry, const dual *fx, const dual *fy, int n,
+                     dual *restrict out)
 {
-    return d_sub(d_mul(rx, fy, n), d_mul(ry, fx, n), n);
+    dual t1, t2;
+    d_mul(rx, fy, n, &t1);
+    d_mul(ry, fx, n, &t2);
+    d_sub(&t1, &t2, n, out);
 }
 
-/* All model quantities over the sub-box [zlo, zhi]: M (NSLOT duals of n = D + 2 rows). */
+/* c = G^T D G - 1 (must be < 0, MECHANICS 3). */
+static void _gravity_c(const dual *M, double ik, int n, dual *restrict out)
+{
+    dual it3, t1, t2, t3;
+    const dual *it1 = &M[S_IF];
+    d_scale(it1, ik, n, &it3);
+    /* d_addc(d_add(d_mul(d_sq(M[S_G + 1]), it1), d_mul(d_sq(M[S_G + 2]), it3)), -1.0) */
+    d_sq(&M[S_G + 1], n, &t1);
+    d_mul(&t1, it1, n, &t2);
+    d_sq(&M[S_G + 2], n, &t1);
+    d_mul(&t1, &it3, n, &t3);
+    d_add(&t2, &t3, n, out);
+    d_addc(out, -1.0, n, out);
+}
+
+/* All model quantities over the sub-box [zlo, zhi]: M (NSLOT_ALL duals of n = D + 2 rows: the
+ * NSLOT of sound.py and the derived S_IT3, S_CC). */
 static void model(double phi, double gx, double gy, const k_mode *md, const k_sound *sp,
                   const double *zlo, const double *zhi, int *flag, dual *M)
 {
@@ -411,276 +459,479 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
     int64_t kind = md->kind;
     const double *slide = md->slide;
     double fingers = sp->fingers;
-    for (int q = 0; q < NSLOT; q++)
-        M[q] = d_const(0.0, n);   /* np.zeros((NSLOT, n, 2)) */
+    double ik = 1.0 / (sp->kappa * sp->kappa);
+    /* M = np.zeros((NSLOT, n, 2)): the slots that are not set below */
+    d_const(0.0, n, &M[S_G]);
+    d_const(0.0, n, &M[S_T]);
+    d_const(0.0, n, &M[S_T + 1]);
     double c = cos(phi);
     double s = sin(phi);
-    dual gxd = d_addc(_bvar(0, sp, zlo, zhi, n), gx, n);
-    dual gyd = d_addc(_bvar(1, sp, zlo, zhi, n), gy, n);
-    dual cx = _bvar(2, sp, zlo, zhi, n);
-    dual cy = _bvar(3, sp, zlo, zhi, n);
-    dual ms = _bvar(4, sp, zlo, zhi, n);
-    dual mug = _bvar(5, sp, zlo, zhi, n);
-    dual fng = _bvar(6, sp, zlo, zhi, n);
-    dual F = d_scale(d_mul(mug, fng, n), fingers, n);
-    M[S_IF] = d_recip(d_sq(F, n), n, flag);
-    dual rcx = d_sub(d_scale(d_sub(cx, gxd, n), c, n), d_scale(d_sub(cy, gyd, n), s, n), n);
-    dual wg = d_scale(ms, K_G_ACC, n);
-    M[S_G + 1] = d_scale(wg, -1.0, n);
-    M[S_G + 2] = d_scale(d_mul(wg, rcx, n), -1.0, n);
+    dual gxd, gyd, cx, cy, ms, mug, fng, F, rcx, wg, t1, t2;
+    _bvar(0, sp, zlo, zhi, n, &t1);
+    d_addc(&t1, gx, n, &gxd);
+    _bvar(1, sp, zlo, zhi, n, &t1);
+    d_addc(&t1, gy, n, &gyd);
+    _bvar(2, sp, zlo, zhi, n, &cx);
+    _bvar(3, sp, zlo, zhi, n, &cy);
+    _bvar(4, sp, zlo, zhi, n, &ms);
+    _bvar(5, sp, zlo, zhi, n, &mug);
+    _bvar(6, sp, zlo, zhi, n, &fng);
+    /* F = d_scale(d_mul(mug, fng), fingers) */
+    d_mul(&mug, &fng, n, &t1);
+    d_scale(&t1, fingers, n, &F);
+    /* M[S_IF] = d_recip(d_sq(F), flag) */
+    d_sq(&F, n, &t1);
+    d_recip(&t1, n, flag, &M[S_IF]);
+    /* rcx = d_sub(d_scale(d_sub(cx, gxd), c), d_scale(d_sub(cy, gyd), s)) */
+    d_sub(&cx, &gxd, n, &t1);
+    d_scale(&t1, c, n, &t1);
+    d_sub(&cy, &gyd, n, &t2);
+    d_scale(&t2, s, n, &t2);
+    d_sub(&t1, &t2, n, &rcx);
+    d_scale(&ms, K_G_ACC, n, &wg);
+    d_scale(&wg, -1.0, n, &M[S_G + 1]);
+    /* M[S_G + 2] = d_scale(d_mul(wg, rcx), -1.0) */
+    d_mul(&wg, &rcx, n, &t1);
+    d_scale(&t1, -1.0, n, &M[S_G + 2]);
     if (kind == K_KIND_STICK || kind == K_KIND_SLIDE1) {
-        dual rx, ry, nx, ny, mu;
-        _contact(0, c, s, gxd, gyd, md, sp, zlo, zhi, n, flag, &rx, &ry, &nx, &ny, &mu);
-        dual tx = ny;
-        dual ty = d_scale(nx, -1.0, n);
-        dual f1x, f1y, f2x, f2y;
+        dual rx, ry, nx, ny, mu, ty;
+        _contact(0, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, &rx, &ry, &nx, &ny, &mu);
+        const dual *tx = &ny;
+        d_scale(&nx, -1.0, n, &ty);
+        dual *f1x = &M[S_W1], *f1y = &M[S_W1 + 1], *f2x = &M[S_W2], *f2y = &M[S_W2 + 1];
         if (kind == K_KIND_STICK) {
-            f1x = d_add(nx, d_mul(mu, tx, n), n);
-            f1y = d_add(ny, d_mul(mu, ty, n), n);
-            f2x = d_sub(nx, d_mul(mu, tx, n), n);
-            f2y = d_sub(ny, d_mul(mu, ty, n), n);
+            /* f1x = d_add(nx, d_mul(mu, tx)); f1y = d_add(ny, d_mul(mu, ty)) */
+            d_mul(&mu, tx, n, &t1);
+            d_add(&nx, &t1, n, f1x);
+            d_mul(&mu, &ty, n, &t1);
+            d_add(&ny, &t1, n, f1y);
+            /* f2x = d_sub(nx, d_mul(mu, tx)); f2y = d_sub(ny, d_mul(mu, ty)) */
+            d_mul(&mu, tx, n, &t1);
+            d_sub(&nx, &t1, n, f2x);
+            d_mul(&mu, &ty, n, &t1);
+            d_sub(&ny, &t1, n, f2y);
         } else {
-            f1x = d_sub(nx, d_scale(d_mul(mu, tx, n), slide[0], n), n);
-            f1y = d_sub(ny, d_scale(d_mul(mu, ty, n), slide[0], n), n);
-            f2x = d_const(0.0, n);
-            f2y = d_const(0.0, n);
-            M[S_T] = d_scale(tx, slide[0], n);
-            M[S_T + 1] = d_scale(ty, slide[0], n);
+            /* f1x = d_sub(nx, d_scale(d_mul(mu, tx), slide[0])); f1y likewise */
+            d_mul(&mu, tx, n, &t1);
+            d_scale(&t1, slide[0], n, &t1);
+            d_sub(&nx, &t1, n, f1x);
+            d_mul(&mu, &ty, n, &t1);
+            d_scale(&t1, slide[0], n, &t1);
+            d_sub(&ny, &t1, n, f1y);
+            d_const(0.0, n, f2x);
+            d_const(0.0, n, f2y);
+            d_scale(tx, slide[0], n, &M[S_T]);
+            d_scale(&ty, slide[0], n, &M[S_T + 1]);
         }
-        M[S_W1] = f1x;
-        M[S_W1 + 1] = f1y;
-        M[S_W1 + 2] = _cross_m(rx, ry, f1x, f1y, n);
-        M[S_W2] = f2x;
-        M[S_W2 + 1] = f2y;
-        M[S_W2 + 2] = _cross_m(rx, ry, f2x, f2y, n);
-        M[S_E] = d_scale(ry, omega, n);
-        M[S_E + 1] = d_scale(rx, -omega, n);
-        M[S_VT] = d_const(1.0, n);
-        M[S_VT + 1] = d_const(1.0, n);
-        return;
+        /* M[S_W1 .. S_W1 + 2] = f1x, f1y, _cross_m(rx, ry, f1x, f1y); M[S_W2 ..] likewise */
+        _cross_m(&rx, &ry, f1x, f1y, n, &M[S_W1 + 2]);
+        _cross_m(&rx, &ry, f2x, f2y, n, &M[S_W2 + 2]);
+        d_scale(&ry, omega, n, &M[S_E]);
+        d_scale(&rx, -omega, n, &M[S_E + 1]);
+        d_const(1.0, n, &M[S_VT]);
+        d_const(1.0, n, &M[S_VT + 1]);
+    } else {
+        dual r1x, r1y, n1x, n1y, mu1, r2x, r2y, n2x, n2y, mu2, t1y, t2y;
+        _contact(0, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, &r1x, &r1y, &n1x, &n1y, &mu1);
+        _contact(1, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, &r2x, &r2y, &n2x, &n2y, &mu2);
+        const dual *t1x = &n1y;
+        d_scale(&n1x, -1.0, n, &t1y);
+        const dual *t2x = &n2y;
+        d_scale(&n2x, -1.0, n, &t2y);
+        dual *f1x = &M[S_W1], *f1y = &M[S_W1 + 1], *f2x = &M[S_W2], *f2y = &M[S_W2 + 1];
+        /* f1x = d_sub(n1x, d_scale(d_mul(mu1, t1x), slide[0])) and the three others */
+        d_mul(&mu1, t1x, n, &t1);
+        d_scale(&t1, slide[0], n, &t1);
+        d_sub(&n1x, &t1, n, f1x);
+        d_mul(&mu1, &t1y, n, &t1);
+        d_scale(&t1, slide[0], n, &t1);
+        d_sub(&n1y, &t1, n, f1y);
+        d_mul(&mu2, t2x, n, &t1);
+        d_scale(&t1, slide[1], n, &t1);
+        d_sub(&n2x, &t1, n, f2x);
+        d_mul(&mu2, &t2y, n, &t1);
+        d_scale(&t1, slide[1], n, &t1);
+        d_sub(&n2y, &t1, n, f2y);
+        _cross_m(&r1x, &r1y, f1x, f1y, n, &M[S_W1 + 2]);
+        _cross_m(&r2x, &r2y, f2x, f2y, n, &M[S_W2 + 2]);
+        dual det, idet, rhs1, rhs2, v1, v2, t3;
+        /* det = d_sub(d_mul(n1x, n2y), d_mul(n1y, n2x)) */
+        d_mul(&n1x, &n2y, n, &t1);
+        d_mul(&n1y, &n2x, n, &t2);
+        d_sub(&t1, &t2, n, &det);
+        d_recip(&det, n, flag, &idet);
+        /* rhs_k = -omega (n_k . perp(r_k)) = -omega (-n_x r_y + n_y r_x) */
+        /* rhs1 = d_scale(d_sub(d_mul(n1y, r1x), d_mul(n1x, r1y)), -omega) */
+        d_mul(&n1y, &r1x, n, &t1);
+        d_mul(&n1x, &r1y, n, &t2);
+        d_sub(&t1, &t2, n, &t1);
+        d_scale(&t1, -omega, n, &rhs1);
+        d_mul(&n2y, &r2x, n, &t1);
+        d_mul(&n2x, &r2y, n, &t2);
+        d_sub(&t1, &t2, n, &t1);
+        d_scale(&t1, -omega, n, &rhs2);
+        dual *vx = &M[S_E], *vy = &M[S_E + 1];
+        /* vx = d_mul(d_sub(d_mul(rhs1, n2y), d_mul(n1y, rhs2)), idet) */
+        d_mul(&rhs1, &n2y, n, &t1);
+        d_mul(&n1y, &rhs2, n, &t2);
+        d_sub(&t1, &t2, n, &t3);
+        d_mul(&t3, &idet, n, vx);
+        /* vy = d_mul(d_sub(d_mul(n1x, rhs2), d_mul(rhs1, n2x)), idet) */
+        d_mul(&n1x, &rhs2, n, &t1);
+        d_mul(&rhs1, &n2x, n, &t2);
+        d_sub(&t1, &t2, n, &t3);
+        d_mul(&t3, &idet, n, vy);
+        /* tangential velocities of the contact points, times the declared slide sign */
+        /* v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega))),
+         *            d_mul(t1y, d_add(vy, d_scale(r1x, omega)))) */
+        d_scale(&r1y, omega, n, &t1);
+        d_sub(vx, &t1, n, &t1);
+        d_mul(t1x, &t1, n, &t2);
+        d_scale(&r1x, omega, n, &t1);
+        d_add(vy, &t1, n, &t1);
+        d_mul(&t1y, &t1, n, &t3);
+        d_add(&t2, &t3, n, &v1);
+        d_scale(&r2y, omega, n, &t1);
+        d_sub(vx, &t1, n, &t1);
+        d_mul(t2x, &t1, n, &t2);
+        d_scale(&r2x, omega, n, &t1);
+        d_add(vy, &t1, n, &t1);
+        d_mul(&t2y, &t1, n, &t3);
+        d_add(&t2, &t3, n, &v2);
+        d_scale(&v1, slide[0], n, &M[S_VT]);
+        d_scale(&v2, slide[1], n, &M[S_VT + 1]);
     }
-    dual r1x, r1y, n1x, n1y, mu1, r2x, r2y, n2x, n2y, mu2;
-    _contact(0, c, s, gxd, gyd, md, sp, zlo, zhi, n, flag, &r1x, &r1y, &n1x, &n1y, &mu1);
-    _contact(1, c, s, gxd, gyd, md, sp, zlo, zhi, n, flag, &r2x, &r2y, &n2x, &n2y, &mu2);
-    dual t1x = n1y;
-    dual t1y = d_scale(n1x, -1.0, n);
-    dual t2x = n2y;
-    dual t2y = d_scale(n2x, -1.0, n);
-    dual f1x = d_sub(n1x, d_scale(d_mul(mu1, t1x, n), slide[0], n), n);
-    dual f1y = d_sub(n1y, d_scale(d_mul(mu1, t1y, n), slide[0], n), n);
-    dual f2x = d_sub(n2x, d_scale(d_mul(mu2, t2x, n), slide[1], n), n);
-    dual f2y = d_sub(n2y, d_scale(d_mul(mu2, t2y, n), slide[1], n), n);
-    M[S_W1] = f1x;
-    M[S_W1 + 1] = f1y;
-    M[S_W1 + 2] = _cross_m(r1x, r1y, f1x, f1y, n);
-    M[S_W2] = f2x;
-    M[S_W2 + 1] = f2y;
-    M[S_W2 + 2] = _cross_m(r2x, r2y, f2x, f2y, n);
-    dual det = d_sub(d_mul(n1x, n2y, n), d_mul(n1y, n2x, n), n);
-    dual idet = d_recip(det, n, flag);
-    /* rhs_k = -omega (n_k . perp(r_k)) = -omega (-n_x r_y + n_y r_x) */
-    dual rhs1 = d_scale(d_sub(d_mul(n1y, r1x, n), d_mul(n1x, r1y, n), n), -omega, n);
-    dual rhs2 = d_scale(d_sub(d_mul(n2y, r2x, n), d_mul(n2x, r2y, n), n), -omega, n);
-    dual vx = d_mul(d_sub(d_mul(rhs1, n2y, n), d_mul(n1y, rhs2, n), n), idet, n);
-    dual vy = d_mul(d_sub(d_mul(n1x, rhs2, n), d_mul(rhs1, n2x, n), n), idet, n);
-    M[S_E] = vx;
-    M[S_E + 1] = vy;
-    /* tangential velocities of the contact points, times the declared slide sign */
-    dual v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega, n), n), n),
-                    d_mul(t1y, d_add(vy, d_scale(r1x, omega, n), n), n), n);
-    dual v2 = d_add(d_mul(t2x, d_sub(vx, d_scale(r2y, omega, n), n), n),
-                    d_mul(t2y, d_add(vy, d_scale(r2x, omega, n), n), n), n);
-    M[S_VT] = d_scale(v1, slide[0], n);
-    M[S_VT + 1] = d_scale(v2, slide[1], n);
-}
-
-/* c = G^T D G - 1 (must be < 0, MECHANICS 3). */
-static dual _gravity_c(const dual *M, double ik, int n, int *flag)
-{
-    (void)flag;
-    dual it1 = M[S_IF];
-    dual it3 = d_scale(it1, ik, n);
-    return d_addc(d_add(d_mul(d_sq(M[S_G + 1], n), it1, n), d_mul(d_sq(M[S_G + 2], n), it3, n), n),
-                  -1.0, n);
+    /* the derived slots (see S_IT3) */
+    d_scale(&M[S_IF], ik, n, &M[S_IT3]);
+    _gravity_c(M, ik, n, &M[S_CC]);
 }
 
 /* Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m. */
 static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *flag,
-                  dual *owx, dual *owy, dual *owm)
+                  dual *restrict wx, dual *restrict wy, dual *restrict wm)
 {
-    dual it1 = M[S_IF];
-    dual it3 = d_scale(it1, ik, n);
-    dual ux = d_add(d_scale(M[S_W1], cp, n), d_scale(M[S_W2], sp, n), n);
-    dual uy = d_add(d_scale(M[S_W1 + 1], cp, n), d_scale(M[S_W2 + 1], sp, n), n);
-    dual um = d_add(d_scale(M[S_W1 + 2], cp, n), d_scale(M[S_W2 + 2], sp, n), n);
-    dual q = d_add(d_mul(d_add(d_sq(ux, n), d_sq(uy, n), n), it1, n), d_mul(d_sq(um, n), it3, n), n);
-    dual b = d_add(d_mul(d_mul(uy, M[S_G + 1], n), it1, n), d_mul(d_mul(um, M[S_G + 2], n), it3, n),
-                   n);
-    dual cc = _gravity_c(M, ik, n, flag);
-    if (!(cc.v[0][1] < 0.0))
+    const dual *it1 = &M[S_IF];
+    const dual *it3 = &M[S_IT3];  /* d_scale(it1, ik) */
+    dual ux, uy, um, q, b, disc, sv, t1, t2, t3;
+    /* ux = d_add(d_scale(M[S_W1], cp), d_scale(M[S_W2], sp)); uy, um likewise */
+    d_scale(&M[S_W1], cp, n, &t1);
+    d_scale(&M[S_W2], sp, n, &t2);
+    d_add(&t1, &t2, n, &ux);
+    d_scale(&M[S_W1 + 1], cp, n, &t1);
+    d_scale(&M[S_W2 + 1], sp, n, &t2);
+    d_add(&t1, &t2, n, &uy);
+    d_scale(&M[S_W1 + 2], cp, n, &t1);
+    d_scale(&M[S_W2 + 2], sp, n, &t2);
+    d_add(&t1, &t2, n, &um);
+    /* q = d_add(d_mul(d_add(d_sq(ux), d_sq(uy)), it1), d_mul(d_sq(um), it3)) */
+    d_sq(&ux, n, &t1);
+    d_sq(&uy, n, &t2);
+    d_add(&t1, &t2, n, &t1);
+    d_mul(&t1, it1, n, &t3);
+    d_sq(&um, n, &t1);
+    d_mul(&t1, it3, n, &t2);
+    d_add(&t3, &t2, n, &q);
+    /* b = d_add(d_mul(d_mul(uy, M[S_G + 1]), it1), d_mul(d_mul(um, M[S_G + 2]), it3)) */
+    d_mul(&uy, &M[S_G + 1], n, &t1);
+    d_mul(&t1, it1, n, &t2);
+    d_mul(&um, &M[S_G + 2], n, &t1);
+    d_mul(&t1, it3, n, &t3);
+    d_add(&t2, &t3, n, &b);
+    const dual *cc = &M[S_CC];  /* _gravity_c(M, ik, flag) */
+    (void)ik;
+    if (!(cc->v[0][1] < 0.0))
         *flag = 1;
-    dual disc = d_sub(d_sq(b, n), d_mul(q, cc, n), n);
-    dual sv = d_div(d_scale(cc, -1.0, n), d_add(b, d_sqrt(disc, n, flag), n), n, flag);
-    dual wx = d_mul(sv, ux, n);
-    dual wy = d_add(M[S_G + 1], d_mul(sv, uy, n), n);
-    dual wm = d_add(M[S_G + 2], d_mul(sv, um, n), n);
-    if (*flag != 0 || !(um.v[0][0] > 0.0 || um.v[0][1] < 0.0)) {
-        *owx = wx;
-        *owy = wy;
-        *owm = wm;
+    /* disc = d_sub(d_sq(b), d_mul(q, cc)) */
+    d_sq(&b, n, &t1);
+    d_mul(&q, cc, n, &t2);
+    d_sub(&t1, &t2, n, &disc);
+    /* sv = d_div(d_scale(cc, -1.0), d_add(b, d_sqrt(disc, flag)), flag) */
+    d_scale(cc, -1.0, n, &t1);
+    d_sqrt(&disc, n, flag, &t2);
+    d_add(&b, &t2, n, &t2);
+    d_div(&t1, &t2, n, flag, &sv);
+    d_mul(&sv, &ux, n, wx);
+    /* wy = d_add(M[S_G + 1], d_mul(sv, uy)); wm = d_add(M[S_G + 2], d_mul(sv, um)) */
+    d_mul(&sv, &uy, n, &t1);
+    d_add(&M[S_G + 1], &t1, n, wy);
+    d_mul(&sv, &um, n, &t1);
+    d_add(&M[S_G + 2], &t1, n, wm);
+    if (*flag != 0 || !(um.v[0][0] > 0.0 || um.v[0][1] < 0.0))
         return;
-    }
     /* Conditioning: the limit surface is flat in the moment (tau3 << tau1), so W_m is nearly
      * pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. Two rounds of
      * the equivalent forms, each a valid enclosure of the same function, met (intersected). */
-    dual kf = d_scale(d_recip(d_sqrt(it1, n, flag), n, flag), sqrt(1.0 / ik), n);
+    dual kf, ratio, r, s2;
+    /* kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik)) */
+    d_sqrt(it1, n, flag, &t1);
+    d_recip(&t1, n, flag, &t2);
+    d_scale(&t2, sqrt(1.0 / ik), n, &kf);
     for (int round = 0; round < 2; round++) {
         int f2 = 0;
-        dual ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx, n), d_sq(wy, n), n), it1, n), -1.0, n),
-                            1.0, n);
-        if (wm.v[0][0] > 0.0 || wm.v[0][1] < 0.0) {
-            dual r = d_mul(kf, d_sqrt(ratio, n, &f2), n);
-            if (f2 == 0)
-                wm = d_meet(wm, wm.v[0][0] > 0.0 ? r : d_scale(r, -1.0, n), n);
+        /* ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0) */
+        d_sq(wx, n, &t1);
+        d_sq(wy, n, &t2);
+        d_add(&t1, &t2, n, &t1);
+        d_mul(&t1, it1, n, &t2);
+        d_scale(&t2, -1.0, n, &t2);
+        d_addc(&t2, 1.0, n, &ratio);
+        if (wm->v[0][0] > 0.0 || wm->v[0][1] < 0.0) {
+            /* r = d_mul(kf, d_sqrt(ratio, f2)) */
+            d_sqrt(&ratio, n, &f2, &t1);
+            d_mul(&kf, &t1, n, &r);
+            if (f2 == 0) {
+                /* wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0)) */
+                if (wm->v[0][0] > 0.0) {
+                    d_meet(wm, &r, n, wm);
+                } else {
+                    d_scale(&r, -1.0, n, &t1);
+                    d_meet(wm, &t1, n, wm);
+                }
+            }
         }
-        dual s2 = d_div(d_sub(wm, M[S_G + 2], n), um, n, &f2);
+        /* s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2) */
+        d_sub(wm, &M[S_G + 2], n, &t1);
+        d_div(&t1, &um, n, &f2, &s2);
         if (f2 != 0)
             break;
-        sv = d_meet(sv, s2, n);
-        wx = d_meet(wx, d_mul(sv, ux, n), n);
-        wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy, n), n), n);
-        wm = d_meet(wm, d_add(M[S_G + 2], d_mul(sv, um, n), n), n);
+        d_meet(&sv, &s2, n, &sv);
+        /* wx = d_meet(wx, d_mul(sv, ux)) */
+        d_mul(&sv, &ux, n, &t1);
+        d_meet(wx, &t1, n, wx);
+        /* wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy))) */
+        d_mul(&sv, &uy, n, &t1);
+        d_add(&M[S_G + 1], &t1, n, &t1);
+        d_meet(wy, &t1, n, wy);
+        /* wm = d_meet(wm, d_add(M[S_G + 2], d_mul(sv, um))) */
+        d_mul(&sv, &um, n, &t1);
+        d_add(&M[S_G + 2], &t1, n, &t1);
+        d_meet(wm, &t1, n, wm);
     }
-    *owx = wx;
-    *owy = wy;
-    *owm = wm;
 }
 
 /* Arc point at fixed psi: d' = tau1 d (x, y) and the admissibility g = omega W_m
  * (MECHANICS 5). ik = 1 / kappa^2. */
 static void psi_point(const dual *M, double cp, double sp, double omega, double ik, int n,
-                      int *flag, dual *dx, dual *dy, dual *g)
+                      int *flag, dual *restrict dx, dual *restrict dy, dual *restrict g)
 {
-    dual wx, wy, wm;
+    dual wx, wy, wm, k, t1;
     psi_W(M, cp, sp, ik, n, flag, &wx, &wy, &wm);
-    dual k = d_scale(wm, omega * ik, n);
-    *dx = d_sub(d_mul(k, M[S_E], n), wx, n);
-    *dy = d_sub(d_mul(k, M[S_E + 1], n), wy, n);
-    *g = d_scale(wm, omega, n);
+    d_scale(&wm, omega * ik, n, &k);
+    /* dx = d_sub(d_mul(k, M[S_E]), wx); dy = d_sub(d_mul(k, M[S_E + 1]), wy) */
+    d_mul(&k, &M[S_E], n, &t1);
+    d_sub(&t1, &wx, n, dx);
+    d_mul(&k, &M[S_E + 1], n, &t1);
+    d_sub(&t1, &wy, n, dy);
+    d_scale(&wm, omega, n, g);
 }
 
 /* The same direction as d' for admissible points, as v = e - kappa^2 omega W_xy / W_m: no
  * cancellation between the large rotation part and the slide part. (Unused, as in sound.py.) */
 __attribute__((unused))
 static void psi_vform(const dual *M, double cp, double sp, double omega, double ik, int n,
-                      int *flag, dual *vx, dual *vy, dual *g)
+                      int *flag, dual *restrict vx, dual *restrict vy, dual *restrict g)
 {
-    dual wx, wy, wm;
+    dual wx, wy, wm, iw, t1;
     psi_W(M, cp, sp, ik, n, flag, &wx, &wy, &wm);
-    dual iw = d_scale(d_recip(wm, n, flag), omega / ik, n);
-    *vx = d_sub(M[S_E], d_mul(wx, iw, n), n);
-    *vy = d_sub(M[S_E + 1], d_mul(wy, iw, n), n);
-    *g = d_scale(wm, omega, n);
+    /* iw = d_scale(d_recip(wm, flag), omega / ik) */
+    d_recip(&wm, n, flag, &t1);
+    d_scale(&t1, omega / ik, n, &iw);
+    d_mul(&wx, &iw, n, &t1);
+    d_sub(&M[S_E], &t1, n, vx);
+    d_mul(&wy, &iw, n, &t1);
+    d_sub(&M[S_E + 1], &t1, n, vy);
+    d_scale(&wm, omega, n, g);
 }
 
 /* The line W_m = 0 of the load plane, in the xy plane: unit direction u (of w2m f1 - w1m f2),
  * signed distance delta = cross(u, P) of its points P from the origin, and cross(f1, f2).
  * Written without dividing by a moment (MECHANICS 5, edge kind b). */
-static void _root_line(const dual *M, int n, int *flag, dual *ex, dual *ey, dual *delta,
-                       dual *oc12)
+static void _root_line(const dual *M, int n, int *flag, dual *restrict ex, dual *restrict ey,
+                       dual *restrict delta, dual *restrict c12)
 {
-    dual w1m = M[S_W1 + 2];
-    dual w2m = M[S_W2 + 2];
-    dual f1x = M[S_W1];
-    dual f1y = M[S_W1 + 1];
-    dual f2x = M[S_W2];
-    dual f2y = M[S_W2 + 1];
-    dual ux = d_sub(d_mul(w2m, f1x, n), d_mul(w1m, f2x, n), n);
-    dual uy = d_sub(d_mul(w2m, f1y, n), d_mul(w1m, f2y, n), n);
-    dual iu = d_recip(d_sqrt(d_add(d_sq(ux, n), d_sq(uy, n), n), n, flag), n, flag);
-    *ex = d_mul(ux, iu, n);
-    *ey = d_mul(uy, iu, n);
-    dual c12 = d_sub(d_mul(f1x, f2y, n), d_mul(f1y, f2x, n), n);
+    const dual *w1m = &M[S_W1 + 2];
+    const dual *w2m = &M[S_W2 + 2];
+    const dual *f1x = &M[S_W1];
+    const dual *f1y = &M[S_W1 + 1];
+    const dual *f2x = &M[S_W2];
+    const dual *f2y = &M[S_W2 + 1];
+    dual ux, uy, iu, num, t1, t2;
+    /* ux = d_sub(d_mul(w2m, f1x), d_mul(w1m, f2x)); uy likewise */
+    d_mul(w2m, f1x, n, &t1);
+    d_mul(w1m, f2x, n, &t2);
+    d_sub(&t1, &t2, n, &ux);
+    d_mul(w2m, f1y, n, &t1);
+    d_mul(w1m, f2y, n, &t2);
+    d_sub(&t1, &t2, n, &uy);
+    /* iu = d_recip(d_sqrt(d_add(d_sq(ux), d_sq(uy)), flag), flag) */
+    d_sq(&ux, n, &t1);
+    d_sq(&uy, n, &t2);
+    d_add(&t1, &t2, n, &t1);
+    d_sqrt(&t1, n, flag, &t2);
+    d_recip(&t2, n, flag, &iu);
+    d_mul(&ux, &iu, n, ex);
+    d_mul(&uy, &iu, n, ey);
+    /* c12 = d_sub(d_mul(f1x, f2y), d_mul(f1y, f2x)) */
+    d_mul(f1x, f2y, n, &t1);
+    d_mul(f1y, f2x, n, &t2);
+    d_sub(&t1, &t2, n, c12);
     /* cross(u, G_xy) - G_m cross(f1, f2), G_x = 0 */
-    dual num = d_sub(d_mul(ux, M[S_G + 1], n), d_mul(M[S_G + 2], c12, n), n);
-    *delta = d_mul(num, iu, n);
-    *oc12 = c12;
+    /* num = d_sub(d_mul(ux, M[S_G + 1]), d_mul(M[S_G + 2], c12)) */
+    d_mul(&ux, &M[S_G + 1], n, &t1);
+    d_mul(&M[S_G + 2], c12, n, &t2);
+    d_sub(&t1, &t2, n, &num);
+    d_mul(&num, &iu, n, delta);
 }
 
 /* F^2 - delta^2: positive iff the line W_m = 0 meets the limit surface (twice). (Unused, as in
  * sound.py.) */
 __attribute__((unused))
-static dual root_disc(const dual *M, double ik, int n, int *flag)
+static void root_disc(const dual *M, double ik, int n, int *flag, dual *restrict out)
 {
     (void)ik;
-    dual ex, ey, delta, c12;
+    dual ex, ey, delta, c12, t1, t2;
     _root_line(M, n, flag, &ex, &ey, &delta, &c12);
-    return d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n);
+    d_recip(&M[S_IF], n, flag, &t1);
+    d_sq(&delta, n, &t2);
+    d_sub(&t1, &t2, n, out);
 }
 
-static void root_from_line(const dual *M, dual ex, dual ey, dual delta, dual c12, double br,
-                           int n, int *flag, dual *dx, dual *dy, dual *t1, dual *t2)
+/* root_from_line in two parts: what does not depend on the branch br (computed once when
+ * _topology takes both branches; the same operations on the same operands as sound.py, which
+ * repeats them per branch) and the branch itself. */
+typedef struct {
+    dual sq;   /* d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag) */
+    dual dey;  /* d_mul(delta, ey) */
+    dual dex;  /* d_mul(delta, ex) */
+    dual ic;   /* d_recip(c12, flag) */
+} root_common;
+
+static void _root_common(const dual *M, const dual *ex, const dual *ey, const dual *delta,
+                         const dual *c12, int n, int *flag, root_common *restrict rc)
 {
-    dual mu = d_scale(d_sqrt(d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n), n, flag), br, n);
+    dual t1, t2;
+    d_recip(&M[S_IF], n, flag, &t1);
+    d_sq(delta, n, &t2);
+    d_sub(&t1, &t2, n, &t1);
+    d_sqrt(&t1, n, flag, &rc->sq);
+    d_mul(delta, ey, n, &rc->dey);
+    d_mul(delta, ex, n, &rc->dex);
+    d_recip(c12, n, flag, &rc->ic);
+}
+
+static void _root_branch(const dual *M, const dual *ex, const dual *ey, const root_common *rc,
+                         double br, int n, dual *restrict dx, dual *restrict dy,
+                         dual *restrict t1o, dual *restrict t2o)
+{
+    dual mu, wx, wy, py, t1, t2;
+    /* mu = d_scale(d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag), br) */
+    d_scale(&rc->sq, br, n, &mu);
     /* n = (-u_y, u_x): cross(u, n) = 1 */
-    dual wx = d_sub(d_mul(mu, ex, n), d_mul(delta, ey, n), n);
-    dual wy = d_add(d_mul(mu, ey, n), d_mul(delta, ex, n), n);
-    dual ic = d_recip(c12, n, flag);
-    dual px = wx;
-    dual py = d_sub(wy, M[S_G + 1], n);
-    *t1 = d_mul(d_sub(d_mul(px, M[S_W2 + 1], n), d_mul(py, M[S_W2], n), n), ic, n);
-    *t2 = d_mul(d_sub(d_mul(M[S_W1], py, n), d_mul(M[S_W1 + 1], px, n), n), ic, n);
-    *dx = d_scale(wx, -1.0, n);
-    *dy = d_scale(wy, -1.0, n);
+    /* wx = d_sub(d_mul(mu, ex), d_mul(delta, ey)); wy = d_add(d_mul(mu, ey), d_mul(delta, ex)) */
+    d_mul(&mu, ex, n, &t1);
+    d_sub(&t1, &rc->dey, n, &wx);
+    d_mul(&mu, ey, n, &t1);
+    d_add(&t1, &rc->dex, n, &wy);
+    const dual *ic = &rc->ic;  /* d_recip(c12, flag) */
+    const dual *px = &wx;
+    d_sub(&wy, &M[S_G + 1], n, &py);
+    /* t1 = d_mul(d_sub(d_mul(px, M[S_W2 + 1]), d_mul(py, M[S_W2])), ic) */
+    d_mul(px, &M[S_W2 + 1], n, &t1);
+    d_mul(&py, &M[S_W2], n, &t2);
+    d_sub(&t1, &t2, n, &t1);
+    d_mul(&t1, ic, n, t1o);
+    /* t2 = d_mul(d_sub(d_mul(M[S_W1], py), d_mul(M[S_W1 + 1], px)), ic) */
+    d_mul(&M[S_W1], &py, n, &t1);
+    d_mul(&M[S_W1 + 1], px, n, &t2);
+    d_sub(&t1, &t2, n, &t1);
+    d_mul(&t1, ic, n, t2o);
+    d_scale(&wx, -1.0, n, dx);
+    d_scale(&wy, -1.0, n, dy);
+}
+
+static void root_from_line(const dual *M, const dual *ex, const dual *ey, const dual *delta,
+                           const dual *c12, double br, int n, int *flag, dual *restrict dx,
+                           dual *restrict dy, dual *restrict t1o, dual *restrict t2o)
+{
+    root_common rc;
+    _root_common(M, ex, ey, delta, c12, n, flag, &rc);
+    _root_branch(M, ex, ey, &rc, br, n, dx, dy, t1o, t2o);
 }
 
 /* Intersection (branch br = +-1 along the line's direction) of the line W_m = 0 with the limit
  * surface, |W_xy| = F: W_xy = delta n + mu u, mu = br sqrt(F^2 - delta^2). Returns the
  * direction -W_xy and the t coordinates of the point (W_xy = G_xy + t1 f1 + t2 f2). */
-static void root_point(const dual *M, double br, double ik, int n, int *flag, dual *dx, dual *dy,
-                       dual *t1, dual *t2)
+static void root_point(const dual *M, double br, double ik, int n, int *flag, dual *restrict dx,
+                       dual *restrict dy, dual *restrict t1, dual *restrict t2)
 {
     (void)ik;
     dual ex, ey, delta, c12;
     _root_line(M, n, flag, &ex, &ey, &delta, &c12);
-    root_from_line(M, ex, ey, delta, c12, br, n, flag, dx, dy, t1, t2);
+    root_from_line(M, &ex, &ey, &delta, &c12, br, n, flag, dx, dy, t1, t2);
 }
 
 /* sign * (th_a + angle of (dx, dy) from the unit direction (ux, uy)); needs the direction within
  * 90 deg of (ux, uy) over the sub-box. */
-static dual angle_dual(dual dx, dual dy, double ux, double uy, double th_a, double sign, int n,
-                       int *flag)
+static void angle_dual(const dual *dx, const dual *dy, double ux, double uy, double th_a,
+                       double sign, int n, int *flag, dual *restrict out)
 {
-    dual cr = d_sub(d_scale(dy, ux, n), d_scale(dx, uy, n), n);
-    dual dt = d_add(d_scale(dx, ux, n), d_scale(dy, uy, n), n);
+    dual cr, dt, t1, t2;
+    /* cr = d_sub(d_scale(dy, ux), d_scale(dx, uy)); dt = d_add(d_scale(dx, ux), d_scale(dy, uy)) */
+    d_scale(dy, ux, n, &t1);
+    d_scale(dx, uy, n, &t2);
+    d_sub(&t1, &t2, n, &cr);
+    d_scale(dx, ux, n, &t1);
+    d_scale(dy, uy, n, &t2);
+    d_add(&t1, &t2, n, &dt);
     if (!(dt.v[0][0] > 0.0)) {
         *flag = 1;
-        return d_const(0.0, n);
+        d_const(0.0, n, out);
+        return;
     }
-    dual a = d_addc(d_atan(d_div(cr, dt, n, flag), n), th_a, n);
-    return d_scale(a, sign, n);
+    /* a = d_addc(d_atan(d_div(cr, dt, flag)), th_a); return d_scale(a, sign) */
+    d_div(&cr, &dt, n, flag, &t1);
+    d_atan(&t1, n, &t2);
+    d_addc(&t2, th_a, n, &t2);
+    d_scale(&t2, sign, n, out);
 }
 
 /* sign * angle of the root direction -W_xy as angle(u) + [pi if br > 0] + br atan(delta /
  * sqrt(F^2 - delta^2)): the same function as the angle of root_from_line's direction, written as
  * a sum so that its two parts keep their own (well conditioned) derivatives. */
-static dual root_angle(const dual *M, dual ex, dual ey, dual delta, double br, double e_a,
-                       double sign, int n, int *flag)
+static void root_angle(const dual *M, const dual *ex, const dual *ey, const dual *delta,
+                       double br, double e_a, double sign, int n, int *flag, dual *restrict out)
 {
-    dual mu = d_sqrt(d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n), n, flag);
-    if (*flag != 0)
-        return d_const(0.0, n);
-    dual at = d_atan(d_mul(delta, d_recip(mu, n, flag), n), n);
-    double cx = ex.v[n - 1][0];
-    double cy = ey.v[n - 1][0];
-    dual au = angle_dual(ex, ey, cx, cy, 0.0, 1.0, n, flag);  /* angle of u from its centre direction */
-    if (*flag != 0)
-        return d_const(0.0, n);
+    dual mu, at, au, t1, t2;
+    /* mu = d_sqrt(d_sub(d_recip(M[S_IF], flag), d_sq(delta)), flag) */
+    d_recip(&M[S_IF], n, flag, &t1);
+    d_sq(delta, n, &t2);
+    d_sub(&t1, &t2, n, &t1);
+    d_sqrt(&t1, n, flag, &mu);
+    if (*flag != 0) {
+        d_const(0.0, n, out);
+        return;
+    }
+    /* at = d_atan(d_mul(delta, d_recip(mu, flag))) */
+    d_recip(&mu, n, flag, &t1);
+    d_mul(delta, &t1, n, &t2);
+    d_atan(&t2, n, &at);
+    double cx = ex->v[n - 1][0];
+    double cy = ey->v[n - 1][0];
+    angle_dual(ex, ey, cx, cy, 0.0, 1.0, n, flag, &au);  /* angle of u from its centre direction */
+    if (*flag != 0) {
+        d_const(0.0, n, out);
+        return;
+    }
     double th_u = atan2(cy, cx);
     double c_dir = th_u + (br > 0 ? SB_PI : 0.0) + br * at.v[n - 1][0];
     double th_c = e_a + k_wrap(c_dir - e_a);
-    dual out = d_add(au, d_scale(d_addc(at, -at.v[n - 1][0], n), br, n), n);
-    return d_scale(d_addc(out, th_c, n), sign, n);
+    /* out = d_add(au, d_scale(d_addc(at, -at[n - 1, 0]), br)) */
+    d_addc(&at, -at.v[n - 1][0], n, &t1);
+    d_scale(&t1, br, n, &t1);
+    d_add(&au, &t1, n, &t2);
+    /* return d_scale(d_addc(out, th_c), sign) */
+    d_addc(&t2, th_c, n, &t2);
+    d_scale(&t2, sign, n, out);
 }
 
 /* ------------------------------------------------------------------------------------------
@@ -966,7 +1217,7 @@ static void point_cone(const double *z, double phi, double gx, double gy, const 
 
 /* Direction (d_x, d_y) duals of candidate kind kd; admissibility not checked here. */
 static void _cand_dir(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
-                      double ik, int n, int *flag, dual *dx, dual *dy)
+                      double ik, int n, int *flag, dual *restrict dx, dual *restrict dy)
 {
     (void)kw;
     if (kd == C_ROOT) {
@@ -975,8 +1226,8 @@ static void _cand_dir(const dual *M, int64_t kd, double ps, int kw, double br, d
         return;
     }
     if (kd == C_SLIDE) {
-        *dx = M[S_T];
-        *dy = M[S_T + 1];
+        d_copy(&M[S_T], n, dx);
+        d_copy(&M[S_T + 1], n, dy);
         return;
     }
     double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
@@ -988,18 +1239,19 @@ static void _cand_dir(const dual *M, int64_t kd, double ps, int kw, double br, d
 /* Value-only enclosure of sign * angle of (dx, dy): the corners of the rectangle of the two
  * enclosures (the extremes of a convex set's angles are at its corners), unwrapped at the centre
  * direction on the branch of e_a. Fails if the rectangle reaches the origin. */
-static dual _angle_rect(dual dx, dual dy, double e_a, double sign, int n, int *flag)
+static void _angle_rect(const dual *dx, const dual *dy, double e_a, double sign, int n,
+                        int *flag, dual *restrict out)
 {
-    double x0 = dx.v[0][0];
-    double x1 = dx.v[0][1];
-    double y0 = dy.v[0][0];
-    double y1 = dy.v[0][1];
-    dual out = d_const(0.0, n);
+    double x0 = dx->v[0][0];
+    double x1 = dx->v[0][1];
+    double y0 = dy->v[0][0];
+    double y1 = dy->v[0][1];
+    d_const(0.0, n, out);
     if (x0 <= 0.0 && 0.0 <= x1 && y0 <= 0.0 && 0.0 <= y1) {
         *flag = 1;
-        return out;
+        return;
     }
-    double a = atan2(dy.v[n - 1][0], dx.v[n - 1][0]);
+    double a = atan2(dy->v[n - 1][0], dx->v[n - 1][0]);
     double th_a = e_a + k_wrap(a - e_a);
     double lo = 1e300;
     double hi = -1e300;
@@ -1011,107 +1263,130 @@ static dual _angle_rect(dual dx, dual dy, double e_a, double sign, int n, int *f
         hi = PYMAX(hi, t);
     }
     if (sign > 0.0) {
-        out.v[0][0] = lo;
-        out.v[0][1] = hi;
+        out->v[0][0] = lo;
+        out->v[0][1] = hi;
     } else {
-        out.v[0][0] = -hi;
-        out.v[0][1] = -lo;
+        out->v[0][0] = -hi;
+        out->v[0][1] = -lo;
     }
-    return out;
 }
 
 /* angle_dual, or the corner (value-only) enclosure when the direction leaves 90 deg. */
-static dual _angle_any(dual dx, dual dy, double ax, double ay, double th_a, double e_a,
-                       double sign, int n, int *flag)
+static void _angle_any(const dual *dx, const dual *dy, double ax, double ay, double th_a,
+                       double e_a, double sign, int n, int *flag, dual *restrict out)
 {
     int f1 = 0;
-    dual A = angle_dual(dx, dy, ax, ay, th_a, sign, n, &f1);
+    angle_dual(dx, dy, ax, ay, th_a, sign, n, &f1, out);
     if (f1 == 0)
-        return A;
-    return _angle_rect(dx, dy, e_a, sign, n, flag);
+        return;
+    _angle_rect(dx, dy, e_a, sign, n, flag, out);
 }
 
 /* sign * angle of (dx, dy), anchored at its centre direction on the branch of e_a. */
-static dual _angle_at(dual dx, dual dy, double e_a, double sign, int n, int *flag)
+static void _angle_at(const dual *dx, const dual *dy, double e_a, double sign, int n, int *flag,
+                      dual *restrict out)
 {
-    double ax = dx.v[n - 1][0];
-    double ay = dy.v[n - 1][0];
+    double ax = dx->v[n - 1][0];
+    double ay = dy->v[n - 1][0];
     double nrm = hypot(ax, ay);
     if (!(nrm > 0.0)) {
         *flag = 1;
-        return d_const(0.0, n);
+        d_const(0.0, n, out);
+        return;
     }
     ax /= nrm;
     ay /= nrm;
     double th_a = e_a + k_wrap(atan2(ay, ax) - e_a);
-    return angle_dual(dx, dy, ax, ay, th_a, sign, n, flag);
+    angle_dual(dx, dy, ax, ay, th_a, sign, n, flag, out);
 }
 
 /* sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
  * centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
  * valid, and only over the part of the sub-box where the arc point is admissible (it straddles
  * W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint).
- * Returns the enclosure; *mode and *hint as the Python tuple's second and third items. */
-static dual cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
+ * The enclosure goes to out; *mode and *hint are the Python tuple's second and third items. */
+static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
                        double ik, double e_a, double sign, int n, int *flag, const dual *WC,
-                       const dual *RC, const dual *LC, int cached, int *mode, int *hint)
+                       const dual *RC, const dual *LC, int cached, dual *restrict out, int *mode,
+                       int *hint)
 {
     *mode = 0;
     *hint = -1;
+    dual t1, t2;
     if (kd == C_ROOT || kd == C_SLIDE) {
-        dual dx, dy;
+        dual dxb, dyb;
+        const dual *dx, *dy;
         if ((cached & 2) != 0 && kd == C_ROOT) {
             int ib = br > 0 ? 0 : 1;
-            dx = RC[2 * ib];
-            dy = RC[2 * ib + 1];
+            dx = &RC[2 * ib];
+            dy = &RC[2 * ib + 1];
         } else {
-            _cand_dir(M, kd, ps, kw, br, omega, ik, n, flag, &dx, &dy);
+            _cand_dir(M, kd, ps, kw, br, omega, ik, n, flag, &dxb, &dyb);
+            dx = &dxb;
+            dy = &dyb;
         }
-        if (*flag != 0)
-            return d_const(0.0, n);
+        if (*flag != 0) {
+            d_const(0.0, n, out);
+            return;
+        }
         int f1 = 0;
-        dual A = _angle_at(dx, dy, e_a, sign, n, &f1);
+        dual A;
+        _angle_at(dx, dy, e_a, sign, n, &f1, &A);
         if (kd == C_ROOT) {
             int f3 = 0;
             dual B;
             if ((cached & 2) != 0) {
-                B = root_angle(M, LC[0], LC[1], LC[2], br, e_a, sign, n, &f3);
+                root_angle(M, &LC[0], &LC[1], &LC[2], br, e_a, sign, n, &f3, &B);
             } else {
                 dual ex, ey, delta, c12;
                 _root_line(M, n, &f3, &ex, &ey, &delta, &c12);
-                B = root_angle(M, ex, ey, delta, br, e_a, sign, n, &f3);
+                root_angle(M, &ex, &ey, &delta, br, e_a, sign, n, &f3, &B);
             }
             if (f3 == 0) {
-                if (f1 == 0)
-                    return d_meet(A, B, n);
-                return B;
+                if (f1 == 0) {
+                    d_meet(&A, &B, n, out);
+                    return;
+                }
+                d_copy(&B, n, out);
+                return;
             }
         }
-        if (f1 == 0)
-            return A;
+        if (f1 == 0) {
+            d_copy(&A, n, out);
+            return;
+        }
         *mode = 1;
-        return _angle_rect(dx, dy, e_a, sign, n, flag);
+        _angle_rect(dx, dy, e_a, sign, n, flag, out);
+        return;
     }
     double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
     double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
-    dual wx, wy, wm;
+    dual wxb, wyb, wmb;
+    const dual *wx, *wy, *wm;
     if ((cached & 1) != 0 && kd == C_END0) {
-        wx = WC[0];
-        wy = WC[1];
-        wm = WC[2];
+        wx = &WC[0];
+        wy = &WC[1];
+        wm = &WC[2];
     } else if ((cached & 1) != 0 && kd == C_END1) {
-        wx = WC[3];
-        wy = WC[4];
-        wm = WC[5];
+        wx = &WC[3];
+        wy = &WC[4];
+        wm = &WC[5];
     } else {
-        psi_W(M, cp, sn, ik, n, flag, &wx, &wy, &wm);
+        psi_W(M, cp, sn, ik, n, flag, &wxb, &wyb, &wmb);
+        wx = &wxb;
+        wy = &wyb;
+        wm = &wmb;
     }
-    if (*flag != 0)
-        return d_const(0.0, n);
-    dual k = d_scale(wm, omega * ik, n);
+    if (*flag != 0) {
+        d_const(0.0, n, out);
+        return;
+    }
+    dual k;
+    d_scale(wm, omega * ik, n, &k);
     if (!(k.v[0][1] > 0.0)) {
         *mode = 2;
-        return d_const(-1e300, n);
+        d_const(-1e300, n, out);
+        return;
     }
     if (!(k.v[0][0] > 0.0)) {
         /* Straddles the admissibility switch W_m = 0: bound only the admissible part, k >= 0.
@@ -1127,60 +1402,88 @@ static dual cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, 
                 hnt = i - 1;
             }
         }
-        dual ka = d_const(0.0, n);
-        dual kb = d_const(k.v[0][1], n);
+        dual ka, kb, B;
+        d_const(0.0, n, &ka);
+        d_const(k.v[0][1], n, &kb);
         /* anchor: the centre's W direction (k = 0 end) */
-        double ax = -wx.v[n - 1][0];
-        double ay = -wy.v[n - 1][0];
+        double ax = -wx->v[n - 1][0];
+        double ay = -wy->v[n - 1][0];
         double nrm = hypot(ax, ay);
         if (!(nrm > 0.0)) {
             *flag = 1;
             *mode = 0;
             *hint = hnt;
-            return d_const(0.0, n);
+            d_const(0.0, n, out);
+            return;
         }
         ax /= nrm;
         ay /= nrm;
         double th_a = e_a + k_wrap(atan2(ay, ax) - e_a);
-        dual A = _angle_any(d_sub(d_mul(ka, M[S_E], n), wx, n), d_sub(d_mul(ka, M[S_E + 1], n), wy, n),
-                            ax, ay, th_a, e_a, sign, n, flag);
-        dual B = _angle_any(d_sub(d_mul(kb, M[S_E], n), wx, n), d_sub(d_mul(kb, M[S_E + 1], n), wy, n),
-                            ax, ay, th_a, e_a, sign, n, flag);
-        A.v[0][0] = PYMIN(A.v[0][0], B.v[0][0]);
-        A.v[0][1] = PYMAX(A.v[0][1], B.v[0][1]);
+        dual ddx, ddy;
+        /* A = _angle_any(d_sub(d_mul(ka, M[S_E]), wx), d_sub(d_mul(ka, M[S_E + 1]), wy), ...) */
+        d_mul(&ka, &M[S_E], n, &t1);
+        d_sub(&t1, wx, n, &ddx);
+        d_mul(&ka, &M[S_E + 1], n, &t1);
+        d_sub(&t1, wy, n, &ddy);
+        _angle_any(&ddx, &ddy, ax, ay, th_a, e_a, sign, n, flag, out);
+        /* B likewise with kb */
+        d_mul(&kb, &M[S_E], n, &t1);
+        d_sub(&t1, wx, n, &ddx);
+        d_mul(&kb, &M[S_E + 1], n, &t1);
+        d_sub(&t1, wy, n, &ddy);
+        _angle_any(&ddx, &ddy, ax, ay, th_a, e_a, sign, n, flag, &B);
+        out->v[0][0] = PYMIN(out->v[0][0], B.v[0][0]);
+        out->v[0][1] = PYMAX(out->v[0][1], B.v[0][1]);
         *mode = 1;
         *hint = hnt;
-        return A;
+        return;
     }
-    dual dx = d_sub(d_mul(k, M[S_E], n), wx, n);
-    dual dy = d_sub(d_mul(k, M[S_E + 1], n), wy, n);
+    dual dx, dy;
+    /* dx = d_sub(d_mul(k, M[S_E]), wx); dy = d_sub(d_mul(k, M[S_E + 1]), wy) */
+    d_mul(&k, &M[S_E], n, &t1);
+    d_sub(&t1, wx, n, &dx);
+    d_mul(&k, &M[S_E + 1], n, &t1);
+    d_sub(&t1, wy, n, &dy);
     double ax = dx.v[n - 1][0];
     double ay = dy.v[n - 1][0];
     double nrm = hypot(ax, ay);
     if (!(nrm > 0.0)) {
         *flag = 1;
-        return d_const(0.0, n);
+        d_const(0.0, n, out);
+        return;
     }
     ax /= nrm;
     ay /= nrm;
     double th_a = e_a + k_wrap(atan2(ay, ax) - e_a);
     int f1 = 0;
-    dual A = angle_dual(dx, dy, ax, ay, th_a, sign, n, &f1);
+    dual A, B, iw, vx, vy;
+    angle_dual(&dx, &dy, ax, ay, th_a, sign, n, &f1, &A);
     /* the same direction without cancellation: v = e - kappa^2 omega W_xy / W_m */
     int f2 = 0;
-    dual iw = d_scale(d_recip(wm, n, &f2), omega / ik, n);
-    dual vx = d_sub(M[S_E], d_mul(wx, iw, n), n);
-    dual vy = d_sub(M[S_E + 1], d_mul(wy, iw, n), n);
-    dual B = angle_dual(vx, vy, ax, ay, th_a, sign, n, &f2);
+    /* iw = d_scale(d_recip(wm, f2), omega / ik) */
+    d_recip(wm, n, &f2, &t1);
+    d_scale(&t1, omega / ik, n, &iw);
+    /* vx = d_sub(M[S_E], d_mul(wx, iw)); vy = d_sub(M[S_E + 1], d_mul(wy, iw)) */
+    d_mul(wx, &iw, n, &t1);
+    d_sub(&M[S_E], &t1, n, &vx);
+    d_mul(wy, &iw, n, &t1);
+    d_sub(&M[S_E + 1], &t1, n, &vy);
+    angle_dual(&vx, &vy, ax, ay, th_a, sign, n, &f2, &B);
     if (f1 != 0 && f2 != 0) {
         *mode = 1;
-        return _angle_rect(dx, dy, e_a, sign, n, flag);
+        _angle_rect(&dx, &dy, e_a, sign, n, flag, out);
+        return;
     }
-    if (f1 != 0)
-        return B;
-    if (f2 != 0)
-        return A;
-    return d_meet(A, B, n);
+    if (f1 != 0) {
+        d_copy(&B, n, out);
+        return;
+    }
+    if (f2 != 0) {
+        d_copy(&A, n, out);
+        return;
+    }
+    d_meet(&A, &B, n, out);
+    (void)t2;
 }
 
 /* Branch (+-1) of the W_m = 0 line's intersection that lies on the arc at the centre. */
@@ -1226,7 +1529,7 @@ static int _centre_branch(const dual *M, int n)
 /* Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5) and
  * return ok, with g0_pos, g1_pos, g0_neg, g1_neg, br: end admissibility signs certified, and the
  * branch of the W_m = 0 line that can meet the arc (0: none can). Fills the caches WC (W_x, W_y,
- * W_m at psi = 0 and pi/2) and RC (-W_xy at the two root branches), and LC. */
+ * W_m at psi = 0 and pi/2) and RC (-W_xy at the two root branches), and LC (ex, ey, delta). */
 static int _topology(const dual *M, int64_t kind, double omega, double ik, int kw, int n,
                      int *flag, dual *WC, dual *RC, dual *LC, int *g0p_, int *g1p_, int *g0n_,
                      int *g1n_, int *br_)
@@ -1237,13 +1540,17 @@ static int _topology(const dual *M, int64_t kind, double omega, double ik, int k
     *g0n_ = 0;
     *g1n_ = 0;
     *br_ = 0;
-    dual cc = _gravity_c(M, ik, n, flag);
-    if (!(cc.v[0][1] < 0.0) || *flag != 0)
+    const dual *cc = &M[S_CC];  /* _gravity_c(M, ik, flag) */
+    if (!(cc->v[0][1] < 0.0) || *flag != 0)
         return 0;
+    dual t1, t2;
     if (kind == K_KIND_SLIDE1) {
-        dual dx, dy, g;
+        dual dx, dy, g, cr;
         psi_point(M, 1.0, 0.0, omega, ik, n, flag, &dx, &dy, &g);
-        dual cr = d_sub(d_mul(dx, M[S_T + 1], n), d_mul(dy, M[S_T], n), n);
+        /* cr = d_sub(d_mul(dx, M[S_T + 1]), d_mul(dy, M[S_T])) */
+        d_mul(&dx, &M[S_T + 1], n, &t1);
+        d_mul(&dy, &M[S_T], n, &t2);
+        d_sub(&t1, &t2, n, &cr);
         int ok = *flag == 0 && g.v[0][0] > 0.0 && (cr.v[0][0] > 0.0 || cr.v[0][1] < 0.0);
         *g0p_ = 1;
         return ok;
@@ -1254,8 +1561,9 @@ static int _topology(const dual *M, int64_t kind, double omega, double ik, int k
     psi_W(M, 0.0, 1.0, ik, n, flag, &WC[3], &WC[4], &WC[5]);
     if (*flag != 0)
         return 0;
-    dual g0 = d_scale(WC[2], omega, n);
-    dual g1 = d_scale(WC[5], omega, n);
+    dual g0, g1;
+    d_scale(&WC[2], omega, n, &g0);
+    d_scale(&WC[5], omega, n, &g1);
     int g0p = g0.v[0][0] > 0.0;
     int g1p = g1.v[0][0] > 0.0;
     int g0n = g0.v[0][1] < 0.0;
@@ -1276,24 +1584,28 @@ static int _topology(const dual *M, int64_t kind, double omega, double ik, int k
         return 1;
     }
     /* at most one crossing of W_m = 0 on the arc: one branch of the line never meets t >= 0 */
-    dual ex, ey, delta, c12;
-    _root_line(M, n, flag, &ex, &ey, &delta, &c12);
+    dual c12, disc;
+    _root_line(M, n, flag, &LC[0], &LC[1], &LC[2], &c12);
     if (*flag != 0)
         return 0;
-    LC[0] = ex;
-    LC[1] = ey;
-    LC[2] = delta;
-    dual disc = d_sub(d_recip(M[S_IF], n, flag), d_sq(delta, n), n);
+    const dual *ex = &LC[0], *ey = &LC[1], *delta = &LC[2];
+    /* disc = d_sub(d_recip(M[S_IF], flag), d_sq(delta)) */
+    d_recip(&M[S_IF], n, flag, &t1);
+    d_sq(delta, n, &t2);
+    d_sub(&t1, &t2, n, &disc);
     if (disc.v[0][1] < 0.0)
         return 1;  /* the line misses the limit surface */
     if (!(disc.v[0][0] > 0.0))
         return 0;
     int off[2];
+    root_common rc;  /* the part of root_from_line common to both branches, once */
+    _root_common(M, ex, ey, delta, &c12, n, flag, &rc);
     for (int ib = 0; ib < 2; ib++) {
         double br = ib == 0 ? 1.0 : -1.0;
-        dual t1, t2;
-        root_from_line(M, ex, ey, delta, c12, br, n, flag, &RC[2 * ib], &RC[2 * ib + 1], &t1, &t2);
-        off[ib] = t1.v[0][1] < 0.0 || t2.v[0][1] < 0.0;
+        dual rt1, rt2;
+        /* root_from_line(M, ex, ey, delta, c12, br, flag) */
+        _root_branch(M, ex, ey, &rc, br, n, &RC[2 * ib], &RC[2 * ib + 1], &rt1, &rt2);
+        off[ib] = rt1.v[0][1] < 0.0 || rt2.v[0][1] < 0.0;
     }
     if (*flag != 0)
         return 0;
@@ -1309,6 +1621,7 @@ static int _topology(const dual *M, int64_t kind, double omega, double ik, int k
     }
     return 0;
 }
+
 
 /* np.argsort(a) as numba compiles it (quicksort, numba/misc/quicksort.py: median-of-three
  * partitions, insertion sort below 16 items, floats compared with NaN last), so that ties of
@@ -1475,12 +1788,13 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     double gmax[MAX_UNCERTAIN_DIMS];
     dual WC[6], RC[4], LC[3];
     for (int q = 0; q < 6; q++)
-        WC[q] = d_const(0.0, n);
+        d_const(0.0, n, &WC[q]);
     for (int q = 0; q < 4; q++)
-        RC[q] = d_const(0.0, n);
+        d_const(0.0, n, &RC[q]);
     for (int q = 0; q < 3; q++)
-        LC[q] = d_const(0.0, n);
-    dual M[NSLOT];
+        d_const(0.0, n, &LC[q]);
+    dual M[NSLOT_ALL];
+    dual A;
     while (top > 0) {
         top -= 1;
         memcpy(zlo, blo + top * ndim, sizeof(double) * ndim);
@@ -1590,8 +1904,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     for (int q = 0; q < nj; q++) {
                         int64_t kq = jk[q];
                         int amode, hint;
-                        dual A = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, n, &flag,
-                                            WC, RC, LC, cmask, &amode, &hint);
+                        cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, n, &flag, WC, RC,
+                                   LC, cmask, &A, &amode, &hint);
                         if (flag != 0) {
                             good = 0;
                             break;
