@@ -31,6 +31,12 @@
 
 #include "kernel.h"
 
+#if defined(__GNUC__)
+#define SB_UNUSED __attribute__((unused))
+#else
+#define SB_UNUSED
+#endif
+
 /* GCC cannot see that n = D + 2 >= 3 and warns that rows of the duals "may be used
  * uninitialized"; they are all set. */
 #if defined(__GNUC__) && !defined(__clang__)
@@ -727,7 +733,7 @@ static void psi_point(const dual *M, double cp, double sp, double omega, double 
 
 /* The same direction as d' for admissible points, as v = e - kappa^2 omega W_xy / W_m: no
  * cancellation between the large rotation part and the slide part. (Unused, as in sound.py.) */
-__attribute__((unused))
+SB_UNUSED
 static void psi_vform(const dual *M, double cp, double sp, double omega, double ik, int n,
                       int *flag, dual *restrict vx, dual *restrict vy, dual *restrict g)
 {
@@ -785,7 +791,7 @@ static void _root_line(const dual *M, int n, int *flag, dual *restrict ex, dual 
 
 /* F^2 - delta^2: positive iff the line W_m = 0 meets the limit surface (twice). (Unused, as in
  * sound.py.) */
-__attribute__((unused))
+SB_UNUSED
 static void root_disc(const dual *M, double ik, int n, int *flag, dual *restrict out)
 {
     (void)ik;
