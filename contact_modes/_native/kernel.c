@@ -229,17 +229,18 @@ void k_direction_ellipse(const double *G, const double *w1, const double *w2, co
     }
 }
 
-/* ascending sort of 4 values (numpy's sort of a 4-array; NaN never occurs here) */
+/* pts.sort() of 4 values as numba does it: insertion sort (its quicksort below 16 values),
+ * NaN last */
 static void sort4(double *p)
 {
     for (int i = 1; i < 4; i++) {
         double v = p[i];
-        int j = i - 1;
-        while (j >= 0 && p[j] > v) {
-            p[j + 1] = p[j];
+        int j = i;
+        while (j > 0 && (v < p[j - 1] || (isnan(p[j - 1]) && !isnan(v)))) {
+            p[j] = p[j - 1];
             j--;
         }
-        p[j + 1] = v;
+        p[j] = v;
     }
 }
 

@@ -950,91 +950,6 @@ static inline int lt_floats(double a, double b)
     return a < b || (isnan(b) && !isnan(a));
 }
 
-/* pts.sort() of 4 values: numba's quicksort sorts fewer than 16 values by insertion */
-static void sort4(double *R)
-{
-    for (int i = 1; i < 4; i++) {
-        double k = R[i];
-        int j = i;
-        while (j > 0 && lt_floats(k, R[j - 1])) {
-            R[j] = R[j - 1];
-            j -= 1;
-        }
-        R[j] = k;
-    }
-}
-
-/* As _kernel._seg_range, and res[2], res[3] = th of the min and max. */
-static void _seg_range_arg(const double *dell, double a, double b, double *res)
-{
-    double dcx = dell[0], dcy = dell[1], ux = dell[2], uy = dell[3], vx = dell[4], vy = dell[5];
-    double cA = dcx * vy - dcy * vx;
-    double cB = -(dcx * uy - dcy * ux);
-    double cC = ux * vy - uy * vx;
-    double r1, r2;
-    int nr = k_trig_roots(cC, cA, cB, &r1, &r2);
-    double pts[4];
-    pts[0] = a;
-    pts[1] = b;
-    pts[2] = b;
-    pts[3] = b;
-    if (nr == 2) {
-        for (int idx = 0; idx < 2; idx++) {
-            double r = idx == 0 ? r1 : r2;
-            double x = a + k_mod2pi(r - a);
-            if (x < b)
-                pts[2 + idx] = x;
-        }
-    }
-    sort4(pts);
-    double ca = cos(pts[0]);
-    double sa = sin(pts[0]);
-    double px = dcx + ux * ca + vx * sa;
-    double py = dcy + uy * ca + vy * sa;
-    double a0 = atan2(py, px);
-    double cum = 0.0;
-    double lo = 0.0;
-    double hi = 0.0;
-    double tlo = pts[0];
-    double thi = pts[0];
-    for (int i = 1; i < 4; i++) {
-        if (pts[i] <= pts[i - 1])
-            continue;
-        double ci = cos(pts[i]);
-        double si = sin(pts[i]);
-        double qx = dcx + ux * ci + vx * si;
-        double qy = dcy + uy * ci + vy * si;
-        double dl = atan2(px * qy - py * qx, px * qx + py * qy);
-        double m = 0.5 * (pts[i] + pts[i - 1]);
-        double cm = cos(m);
-        double sm = sin(m);
-        double mx = dcx + ux * cm + vx * sm;
-        double my = dcy + uy * cm + vy * sm;
-        double tx = -ux * sm + vx * cm;
-        double ty = -uy * sm + vy * cm;
-        double sg = mx * ty - my * tx;
-        if (sg > 0.0 && dl < 0.0)
-            dl += K_TWO_PI;
-        else if (sg < 0.0 && dl > 0.0)
-            dl -= K_TWO_PI;
-        cum += dl;
-        if (cum < lo) {
-            lo = cum;
-            tlo = pts[i];
-        }
-        if (cum > hi) {
-            hi = cum;
-            thi = pts[i];
-        }
-        px = qx;
-        py = qy;
-    }
-    res[0] = a0 + lo;
-    res[1] = a0 + hi;
-    res[2] = tlo;
-    res[3] = thi;
-}
-
 /* The model parameters at the box point z (as point_candidate and point_cone build them):
  * p (nb), com (2), verts (nv, 2), smu (max(ns, 1)), cmu (max(nc, 1)). */
 typedef struct {
@@ -1186,7 +1101,7 @@ static void point_cone(const double *z, double phi, double gx, double gy, const 
         out[6] = K_SPLIT;
         return;
     }
-    _seg_range_arg(dell, pieces[0], pieces[1], res);
+    k_seg_range(dell, pieces[0], pieces[1], res);
     out[0] = res[0];
     out[1] = res[1];
     double th0 = arc[6];
