@@ -2,7 +2,10 @@
 seeds, and the command line's cold and warm start, printed as tables.
 
 Run: ``python bench/bench_planning.py [--seeds 20] [--time-limit 10] [--planner rrt]
-[--margin-deg 0.25] [--cold-runs 3] [scenarios...]``.
+[--margin-deg 0.25] [--no-harden] [--certify] [--per-seed] [--cold-runs 3] [scenarios...]``.
+``--certify`` certifies every plan as ``plan`` does and prints the certified greedy reference:
+the robust greedy plan hardened with zero margin, the least-slip plan that passes open-loop
+certification, whose slip and narrowest sound cone bound what a certified plan can reach.
 Targets (issue 14): S1 and S2 slip / greedy <= 1.1 with least margin >= 0.2 deg on every seed;
 s2-goal-grasp >= 95 % success, median <= 1 s; a first ``plan`` after install (cold numba cache)
 <= 2.5x a warm one end to end. Time is wall-clock per solve, including the greedy reference that
@@ -22,6 +25,7 @@ import time
 from pathlib import Path
 
 from rrt_inhand import GreedyPlanner, NoPlanFound, PlanningProblem, load_scenario
+from rrt_inhand.planning.certify import PLAN_DRAWS, certify, harden
 from rrt_inhand.planning.multimode import MultiModePlanner
 from rrt_inhand.planning.rrt import RRTPlanner
 
@@ -31,34 +35,84 @@ SCENARIOS = ("s1-single-pivot", "s2-two-point", "s2-goal-grasp", "m1-pivot-then-
              "m2-edge-pivot-onto-table")
 
 
-def _greedy_slip(problem: PlanningProblem) -> float:
+def _greedy_plan(problem: PlanningProblem):
     try:
-        return GreedyPlanner().solve(problem).total_slip()
+        return GreedyPlanner().solve(problem)
     except NoPlanFound:  # multi-mode tasks: the greedy multi-mode planner is the reference
-        return MultiModePlanner().solve(problem).plan.total_slip()
+        return MultiModePlanner().solve(problem).plan
 
 
-def planning_row(name: str, args) -> str:
+def certified_reference(problem: PlanningProblem, greedy):
+    """The robust greedy plan hardened with zero margin (``certify.harden``): the per-step
+    least-slip plan that passes open-loop certification, on the same 1 deg increments (``None``
+    when it cannot be hardened, e.g. a goal grasp the greedy plan misses). Its slip bounds
+    what a certified plan can reach; half its narrowest sound cone bounds the margin."""
+    if not (problem.robust and problem.scenario.is_uncertain):
+        return None
+    return harden(greedy, margin=0.0)
+
+
+def _solve(name: str, seed: int, problem: PlanningProblem, args):
+    planner = RRTPlanner(algorithm=args.planner, seed=seed, time_limit=args.time_limit,
+                         margin=math.radians(args.margin_deg), harden=not args.no_harden)
+    t0 = time.perf_counter()
+    try:
+        plan = planner.solve(problem).plan
+    except NoPlanFound:
+        return None, time.perf_counter() - t0, None
+    dt = time.perf_counter() - t0
+    cert = certify(plan, draws=PLAN_DRAWS).certified if args.certify else None
+    return plan, dt, cert
+
+
+def _fmt(x: float | None, spec: str, width: int) -> str:
+    return f"{'-':>{width}}" if x is None or math.isnan(x) else f"{x:>{width}{spec}}"
+
+
+def planning_row(name: str, args, per_seed: list[str] | None = None) -> str:
     problem = PlanningProblem(load_scenario(name))
-    greedy = _greedy_slip(problem)
-    times, ratios, margins, ok = [], [], [], 0
+    gplan = _greedy_plan(problem)
+    greedy = gplan.total_slip()
+    ref = certified_reference(problem, gplan) if args.certify else None
+    times, ratios, cratios, margins, ok, certified = [], [], [], [], 0, 0
     for seed in range(args.seeds):
-        planner = RRTPlanner(algorithm=args.planner, seed=seed, time_limit=args.time_limit,
-                             margin=math.radians(args.margin_deg))
-        t0 = time.perf_counter()
-        try:
-            res = planner.solve(problem)
-        except NoPlanFound:
-            times.append(time.perf_counter() - t0)
+        plan, dt, cert = _solve(name, seed, problem, args)
+        times.append(dt)
+        if plan is None:
+            if per_seed is not None:
+                per_seed.append(f"| {name:<24} | {seed:>4} | {'no plan':>8} | {dt:>6.2f} |")
             continue
-        times.append(time.perf_counter() - t0)
         ok += 1
-        ratios.append(res.plan.total_slip() / greedy)
-        margins.append(math.degrees(res.plan.least_margin()))
+        certified += bool(cert)
+        r = plan.total_slip() / greedy
+        rc = None if ref is None else plan.total_slip() / ref.total_slip()
+        m = math.degrees(plan.least_margin())
+        ratios.append(r)
+        margins.append(m)
+        if rc is not None:
+            cratios.append(rc)
+        if per_seed is not None:
+            per_seed.append(f"| {name:<24} | {seed:>4} | {plan.total_slip() * 1e3:>8.3f} | "
+                            f"{dt:>6.2f} | {r:>11.4f} | {_fmt(rc, '.4f', 10)} | {m:>10.4f} | "
+                            f"{'-' if cert is None else ('yes' if cert else 'NO'):>9} |")
     nan = float("nan")
-    return (f"| {name:<24} | {ok:>3}/{args.seeds:<3} | {statistics.median(times):>8.2f} | "
-            f"{max(times):>6.2f} | {statistics.median(ratios) if ratios else nan:>12.3f} | "
-            f"{max(ratios) if ratios else nan:>9.3f} | {min(margins) if margins else nan:>10.3f} |")
+    row = (f"| {name:<24} | {ok:>3}/{args.seeds:<3} | {statistics.median(times):>8.2f} | "
+           f"{max(times):>6.2f} | {statistics.median(ratios) if ratios else nan:>12.3f} | "
+           f"{max(ratios) if ratios else nan:>9.3f} | {min(margins) if margins else nan:>10.3f} |")
+    if args.certify:
+        row += (f" {certified:>4}/{ok:<4} | "
+                f"{_fmt(max(cratios) if cratios else None, '.3f', 14)} |")
+    if ref is not None:
+        w = min(s_.cone[1] - s_.cone[0] for s_ in ref.steps)
+        REFERENCES.append(
+            f"{name}: robust greedy {greedy * 1e3:.3f} mm; certified greedy (hardened, margin 0) "
+            f"{ref.total_slip() * 1e3:.3f} mm = {ref.total_slip() / greedy:.4f}x, its narrowest "
+            f"sound cone {math.degrees(w):.4f} deg wide (a margin of at most "
+            f"{math.degrees(w) / 2:.4f} deg there)")
+    return row
+
+
+REFERENCES: list[str] = []
 
 
 def _cli(env: dict, out: Path) -> float:
@@ -118,18 +172,41 @@ def main(argv=None) -> None:
     ap.add_argument("--time-limit", type=float, default=10.0)
     ap.add_argument("--planner", default="rrt", choices=("rrt", "kpiece", "est"))
     ap.add_argument("--margin-deg", type=float, default=0.25)
+    ap.add_argument("--no-harden", action="store_true", help="plan as `plan --no-harden`")
+    ap.add_argument("--certify", action="store_true",
+                    help="certify every plan (box vertices + 32 draws, as `plan` does) and "
+                    "compare with the certified greedy reference")
+    ap.add_argument("--per-seed", action="store_true", help="also print one row per seed")
     ap.add_argument("--cold-runs", type=int, default=3, help="0 skips the start-up table")
     ap.add_argument("scenarios", nargs="*", default=list(SCENARIOS))
     args = ap.parse_args(argv)
     print(f"{args.planner}, margin {args.margin_deg:g} deg, time limit {args.time_limit:g} s, "
-          f"{args.seeds} seeds; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"| {'scenario':<24} | success | median s | {'max s':>6} | {'slip/greedy':>12} | "
-          f"{'worst':>9} | margin deg |")
-    print("|" + "|".join("-" * w for w in (26, 9, 10, 8, 14, 11, 12)) + "|")
+          f"{args.seeds} seeds{', --no-harden' if args.no_harden else ''}; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    head = (f"| {'scenario':<24} | success | median s | {'max s':>6} | {'slip/greedy':>12} | "
+            f"{'worst':>9} | margin deg |")
+    widths = [26, 9, 10, 8, 14, 11, 12]
+    if args.certify:
+        head += " certified | x cert. greedy |"
+        widths += [11, 16]
+    print(head)
+    print("|" + "|".join("-" * w for w in widths) + "|")
+    per_seed: list[str] | None = [] if args.per_seed else None
     for name in args.scenarios:
-        print(planning_row(name, args), flush=True)
+        print(planning_row(name, args, per_seed), flush=True)
     print("slip/greedy: median and worst ratio of a plan's in-hand slip to the robust greedy "
-          "plan's; margin: the least margin (deg) over all plans")
+          "plan's; margin: the least margin (deg) over all plans, in the sound cone at the "
+          "planned states" + ("; x cert. greedy: the worst ratio to the certified greedy "
+                              "reference" if args.certify else ""))
+    for line in REFERENCES:
+        print(line)
+    if per_seed:
+        print()
+        print(f"| {'scenario':<24} | seed | slip mm  | {'s':>6} | slip/greedy | x cert. gr | "
+              f"margin deg | certified |")
+        print("|" + "|".join("-" * w for w in (26, 6, 10, 8, 13, 12, 12, 11)) + "|")
+        for row in per_seed:
+            print(row)
     if args.cold_runs > 0:
         print()
         print(f"| {'plan s1-single-pivot':<26} | median s | {'max s':>6} | {'x warm':>8} |")

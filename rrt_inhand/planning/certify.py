@@ -19,6 +19,7 @@ the mode at every step.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +35,7 @@ from rrt_inhand.planning.problem import PlanningProblem
 __all__ = ["Certificate", "Rollout", "StepMargin", "certify", "harden", "rollout_points"]
 
 HARDEN_SEED = 20240413  # the hardening draws differ from certify's default ones (seed 0)
+HARDEN_DRAWS = 50  # random box points the hardening rolls out after the box vertices
 
 
 @dataclass(frozen=True)
@@ -253,19 +255,45 @@ def _aim(scn, state: State, theta: float, common: Cone, least_slip: bool) -> flo
     return _nearest(theta, common)
 
 
-def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: float =
+HardenProgress = Callable[[int, int, float], None]
+"""``progress(steps_done, steps, slip_so_far m)``, called after every hardened step."""
+
+
+def _direction(scn, state: State, theta: float, cone: Cone, true_cones: list[Cone], keep: float,
+               true_margin: float, least_slip: bool) -> float | None:
+    """The hardened direction of one step (see :func:`harden`), ``None`` when there is none.
+
+    A cone narrower than ``2 keep`` cannot give ``keep`` on both sides: the direction is then
+    the one nearest the cone's middle among those the true cones allow (the largest margin the
+    step can have); otherwise the least-slip (or nearest-planned) direction of the cone shrunk
+    by ``keep`` and the true cones, or of the bare cone when that leaves nothing."""
+    tm = [true_margin] * len(true_cones)
+    bare = _common([cone, *true_cones], [0.0] + tm)
+    if bare is None:
+        return None
+    if 2.0 * keep >= cone.width:
+        return _nearest(cone.lo + 0.5 * cone.width, bare)
+    common = _common([cone, *true_cones], [keep] + tm)
+    return _aim(scn, state, theta, bare if common is None else common, least_slip)
+
+
+def harden(plan: Plan, draws: int = HARDEN_DRAWS, seed: int = HARDEN_SEED, true_margin: float =
            math.radians(0.05), method: str | None = None, rollouts: bool = True,
-           margin: float | None = None) -> Plan | None:
+           margin: float | None = None, progress: HardenProgress | None = None) -> Plan | None:
     """A copy of ``plan`` whose every direction also keeps the mode open loop for the box
     vertices and ``draws`` random box points (with ``true_margin`` rad inside each true cone),
-    staying inside the planning cone with the step's own margin where possible; among those
+    staying inside the planning cone with the margin where possible; among those
     directions it takes the least-slip one (without a goal grasp) or the one nearest the
-    planned direction (with one); the states
+    planned direction (with one); in a planning cone narrower than twice the margin, the one
+    nearest the cone's middle (its largest possible margin). The states
     are re-integrated on the model (same rotation increments, so the same angles). ``None``
     when no direction satisfies all of them at some step or a re-integrated state leaves the
     problem's valid set. With ``rollouts=False`` it only re-aims the plan into the planning
     cone (``method``, default the sound cone). ``margin`` (rad) is how far inside the planning
-    cone's edges the directions stay (default: each step's margin in its stored cone)."""
+    cone's edges the directions stay (default: each step's margin in its stored cone).
+
+    Without a goal grasp the result depends on the input plan only through its rotation
+    increments: every direction is chosen anew at the re-integrated state."""
     problem = _problem(plan, method)
     replays = ([_Replay(plan, z) for _, z in rollout_points(plan.scenario, draws, seed)]
                if rollouts else [])
@@ -277,6 +305,7 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
                                             - rot(s0.angle) @ np.asarray(s0.grasp)), mode0)
     out: list[tuple[Step, Cone]] = []
     flat = [(seg.mode, s) for seg in plan.segments for s in seg.steps]
+    slip = 0.0
     for (seg_mode, ps), (_, _, theta, _, h) in zip(flat, _steps(plan), strict=True):
         if seg_mode.key != state.mode.key:
             state = State(state.angle, state.grasp, state.origin, seg_mode)
@@ -284,14 +313,11 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
         true_cones = [r.cone(seg_mode) for r in replays]
         if cone is None or any(c is None for c in true_cones):
             return None
-        # the planner's margin (rad; at most 0.49 of a narrow cone's width), else the step's own
-        keep = max(0.0, min(ps.margin if margin is None else margin, 0.49 * cone.width))
-        common = _common([cone, *true_cones], [keep] + [true_margin] * len(true_cones))
-        if common is None:
-            common = _common([cone, *true_cones], [0.0] + [true_margin] * len(true_cones))
-        if common is None:
+        # the planner's margin (rad), else the step's own
+        keep = max(0.0, ps.margin if margin is None else margin)
+        new = _direction(scn, state, theta, cone, true_cones, keep, true_margin, least_slip)
+        if new is None:
             return None
-        new = _aim(scn, state, theta, common, least_slip)
         st = step(scn, state, new, h, problem.integrator)
         if problem.invalid_reason(st.end) is not None:
             return None
@@ -303,6 +329,9 @@ def harden(plan: Plan, draws: int = 50, seed: int = HARDEN_SEED, true_margin: fl
         except ModeError:
             return None
         state = st.end
+        if progress is not None:
+            slip += st.slip
+            progress(len(out), len(flat), slip)
     if not problem.at_goal(state):
         return None
     stats = {k: v for k, v in plan.stats.items()

@@ -30,7 +30,7 @@ from rrt_inhand.formats.modegraph import ModeGraph
 from rrt_inhand.formats.plan import Plan
 from rrt_inhand.formats.tree import SearchTree
 from rrt_inhand.planning import ompl as ob
-from rrt_inhand.planning.certify import harden
+from rrt_inhand.planning.certify import HARDEN_DRAWS, HARDEN_SEED, harden, rollout_points
 from rrt_inhand.planning.greedy import GreedyPlanner
 from rrt_inhand.planning.kino import KinoModel, is_multimode, state_to_x, x_to_state
 from rrt_inhand.planning.multimode import MultiModePlanner
@@ -107,6 +107,17 @@ class _Progress:
     def improving(self, rollouts: int, slip: float, left: float) -> None:
         self._send(f"iterations; improving: {rollouts} rollouts, best slip "
                    f"{slip * 1e3:.3f} mm, {max(left, 0.0):.1f} s left", True)
+
+    def final_stage(self, method: str, points: int):
+        """A ``harden`` progress callback for the last stage (re-aim into the ``method`` cone
+        and, with ``points`` box points, hardening; not bounded by the time limit), reporting
+        steps done and slip so far."""
+        how = (f"re-aim into the {method} cone and harden over {points} box points" if points
+               else f"re-aim into the {method} cone")
+
+        def cb(k: int, n: int, slip: float) -> None:
+            self._send(f"iterations; {how}: step {k}/{n}, slip {slip * 1e3:.3f} mm", k == n)
+        return cb
 
     def done(self, plan: Plan) -> None:
         n = max(self.iterations, 1)
@@ -186,7 +197,7 @@ class RRTPlanner:
         plan = self._plan(problem, model, traj, res.stats, budget, imp,
                           time.perf_counter() - t0)
         if final.robust and final.scenario.is_uncertain:
-            plan = self._into_final_cone(plan, final)
+            plan = self._into_final_cone(plan, final, report)
             plan.stats["planning_time_s"] = time.perf_counter() - t0  # the re-aim included
         search_plan = plan if imp is None else self._plan(problem, model, res.trajectory,
                                                            res.stats, budget, None, 0.0)
@@ -231,14 +242,22 @@ class RRTPlanner:
             plan.stats["modes"] = [seg.mode.label() for seg in plan.segments]
         return plan
 
-    def _into_final_cone(self, plan: Plan, final: PlanningProblem) -> Plan:
+    def _into_final_cone(self, plan: Plan, final: PlanningProblem,
+                         report: _Progress | None = None) -> Plan:
         """Re-aim the search's plan into the exported robust cone (``final.robust_method``,
         the sound cone by default) and, with ``harden``, so that it also keeps the mode open
-        loop for the box vertices and random box points (:func:`planning.certify.harden`)."""
+        loop for the box vertices and random box points (:func:`planning.certify.harden`).
+        Without a goal grasp every direction is chosen anew there, so the result depends on
+        the search's plan only through its rotation increments (1 deg each on one-mode tasks)."""
         method = final.robust_method
-        out = harden(plan, method=method, margin=self.margin) if self.harden else None
+        points = len(rollout_points(final.scenario, HARDEN_DRAWS, HARDEN_SEED))
+
+        def cb(n: int):
+            return None if report is None else report.final_stage(method, n)
+        out = (harden(plan, draws=HARDEN_DRAWS, method=method, margin=self.margin,
+                      progress=cb(points)) if self.harden else None)
         if out is None:
-            out = harden(plan, method=method, rollouts=False, margin=self.margin)
+            out = harden(plan, method=method, rollouts=False, margin=self.margin, progress=cb(0))
         if out is None:
             raise NoPlanFound(f"the search's plan leaves the {method} robust cone and cannot "
                               "be re-aimed into it", plan.start.angle)
