@@ -13,6 +13,10 @@ pulled towards the least-slip direction inside the margin cone and re-propagated
 when the whole plan stays valid and reaches the goal with less in-hand slip, until convergence
 or the time limit. Without a goal grasp this converges to the greedy least-slip plan with the
 margin (1.04x the greedy plan's slip on S1 and S2 at 0.25 deg).
+
+On a robust task the plan is finally re-aimed into the sound cone and hardened for open-loop
+execution (:func:`rrt_inhand.planning.certify.harden`, docs/planning.md): that stage chooses
+the directions anew and costs the slip certification demands (1.072x on S1, 1.154x on S2).
 """
 
 from __future__ import annotations
