@@ -263,18 +263,18 @@ def _direction(scn, state: State, theta: float, cone: Cone, true_cones: list[Con
                true_margin: float, least_slip: bool) -> float | None:
     """The hardened direction of one step (see :func:`harden`), ``None`` when there is none.
 
-    A cone narrower than ``2 keep`` cannot give ``keep`` on both sides: the direction is then
-    the one nearest the cone's middle among those the true cones allow (the largest margin the
-    step can have); otherwise the least-slip (or nearest-planned) direction of the cone shrunk
-    by ``keep`` and the true cones, or of the bare cone when that leaves nothing."""
+    The least-slip (or nearest-planned) direction of the cone shrunk by ``keep`` and the true
+    cones. When no direction keeps ``keep`` (a cone narrower than ``2 keep``, or true cones
+    that leave only directions nearer an edge), the one nearest the cone's middle among those
+    the true cones allow: the largest margin the step can have."""
     tm = [true_margin] * len(true_cones)
     bare = _common([cone, *true_cones], [0.0] + tm)
     if bare is None:
         return None
-    if 2.0 * keep >= cone.width:
+    common = None if 2.0 * keep >= cone.width else _common([cone, *true_cones], [keep] + tm)
+    if common is None:
         return _nearest(cone.lo + 0.5 * cone.width, bare)
-    common = _common([cone, *true_cones], [keep] + tm)
-    return _aim(scn, state, theta, bare if common is None else common, least_slip)
+    return _aim(scn, state, theta, common, least_slip)
 
 
 def harden(plan: Plan, draws: int = HARDEN_DRAWS, seed: int = HARDEN_SEED, true_margin: float =
