@@ -202,16 +202,18 @@ def test_hardened_default_plan_slip_ratio_and_least_margin(certified_greedy, nam
     from rrt_inhand.planning.certify import certify, harden
 
     problem, greedy, ref = certified_greedy[name]
+    # without a goal grasp the final stage picks every direction anew at the re-integrated
+    # state: the plan is the greedy plan hardened with the same margin, whatever the seed
+    same = harden(greedy, margin=math.radians(0.25))
     for seed in (0, 3):
         plan = RRTPlanner(seed=seed).solve(problem).plan
         cert = certify(plan, draws=100, seed=5)
         assert cert.certified, cert.first_failure()
         ratio = plan.total_slip() / greedy.total_slip()
         least = math.degrees(plan.least_margin())
-        # without a goal grasp the final stage picks every direction anew at the re-integrated
-        # state: the plan is the greedy plan hardened with the same margin, whatever the seed
-        same = harden(greedy, margin=math.radians(0.25))
         assert plan.total_slip() == pytest.approx(same.total_slip(), rel=1e-9)
+        assert [s_.gripper_delta for s_ in plan.steps] == pytest.approx(
+            [s_.gripper_delta for s_ in same.steps], abs=1e-12)
         # and it slips at most 0.7 % more than the certified greedy reference (margin 0)
         assert plan.total_slip() <= 1.007 * ref.total_slip()
         if name == "s1-single-pivot":
