@@ -111,13 +111,37 @@ def available(sound: bool = False) -> bool:
     return lib is not None and (not sound or hasattr(lib, "k_sound_batch"))
 
 
+_addressof = ctypes.addressof
+_from_buffer = ctypes.c_char.from_buffer
+
+
 def _ptr(a: np.ndarray) -> int:
-    return a.ctypes.data
+    """Address of a C-contiguous array's data (``from_buffer`` is 3x faster than
+    ``a.ctypes.data``; it refuses empty and read-only arrays, which take the slow way)."""
+    try:
+        return _addressof(_from_buffer(a))
+    except (TypeError, ValueError, BufferError):
+        if not a.flags.c_contiguous:
+            raise ValueError("the mechanics kernels need C-contiguous arrays") from None
+        return a.ctypes.data
+
+
+_MODES: dict[int, tuple] = {}  # id(ctype array) -> (arrays, KMode): modes are few and long-lived
 
 
 def _mode(omega, kind, ctype, cidx, eidx, along, slide, snormal) -> KMode:
-    return KMode(int(kind), float(omega), _ptr(ctype), _ptr(cidx), _ptr(eidx), _ptr(along),
-                 _ptr(slide), _ptr(snormal))
+    key = id(ctype)
+    hit = _MODES.get(key)
+    arrays = (ctype, cidx, eidx, along, slide, snormal)
+    if hit is not None and all(x is y for x, y in zip(hit[0], arrays, strict=True)) \
+            and hit[1].kind == kind and hit[1].omega == omega:
+        return hit[1]
+    md = KMode(int(kind), float(omega), _ptr(ctype), _ptr(cidx), _ptr(eidx), _ptr(along),
+               _ptr(slide), _ptr(snormal))
+    if len(_MODES) >= 256:  # the cache holds its arrays alive: keep it bounded
+        _MODES.pop(next(iter(_MODES)))
+    _MODES[key] = (arrays, md)
+    return md
 
 
 def _batch(grasp_off, com, mass, verts, surf_mu, corner_mu, tau) -> KBatch:

@@ -30,7 +30,7 @@ def s1_hard(s1):
 
 
 def test_default_plan_is_hardened_and_no_harden_plan_is_only_re_aimed(s1_rrt, s1_hard):
-    assert s1_hard.stats["hardened"]["points"] == 16 + 50
+    assert s1_hard.stats["hardened"]["points"] == 16  # the 2^4 box vertices
     assert s1_rrt.stats["hardened"]["points"] == 0  # only re-aimed into the sound cone
     # both lie in the sound robust cone with the planner's margin at every planned state
     for plan in (s1_rrt, s1_hard):

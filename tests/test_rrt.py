@@ -283,8 +283,8 @@ def test_progress_reports_iterations_states_slip_and_time_left():
     i, n, detail = calls[-1]
     assert i == n > 0 and detail.startswith("done: slip") and "least margin" in detail
     assert any("best slip" in d and "mm" in d for _, _, d in calls)
-    # the final stage reports its steps: S2 has 45 steps and 2^5 box vertices + 50 draws
-    hard = [d for _, _, d in calls if "harden over 82 box points" in d]
+    # the final stage reports its steps: S2 has 45 steps and 2^5 box vertices
+    hard = [d for _, _, d in calls if "harden over 32 box points" in d]
     assert hard and "step 45/45" in hard[-1]
     assert f"slip {calls[-1][2].split('slip ')[1].split(' mm')[0]} mm" in hard[-1]
 

@@ -47,7 +47,7 @@ def register(sub) -> None:
                    "in [0, 45); default 0.25 for the OMPL planners, 0 for greedy and multimode)")
     s.add_argument("--no-harden", action="store_true",
                    help="OMPL planners: skip re-aiming the robust plan so that it also keeps the "
-                        "mode open loop at the box vertices and random box points (less slip, "
+                        "mode open loop at the box vertices (less slip, "
                         "usually not certified)")
     s.set_defaults(func=run)
 

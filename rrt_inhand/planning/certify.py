@@ -35,7 +35,11 @@ from rrt_inhand.planning.problem import PlanningProblem
 __all__ = ["Certificate", "Rollout", "StepMargin", "certify", "harden", "rollout_points"]
 
 HARDEN_SEED = 20240413  # the hardening draws differ from certify's default ones (seed 0)
-HARDEN_DRAWS = 50  # random box points the hardening rolls out after the box vertices
+# Random box points the hardening rolls out after the box vertices. None: on S1, S2,
+# s2-goal-grasp (20 seeds), M1, s1-heavy and s3-edge-pivot-uncertain (27 plans) 50 draws gave
+# the same plans as the vertices alone at about twice the time; `certify` (and `plan`'s own
+# stamp) still judges every plan at random box points and the critical points.
+HARDEN_DRAWS = 0
 
 
 @dataclass(frozen=True)

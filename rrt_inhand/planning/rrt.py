@@ -147,8 +147,8 @@ class RRTPlanner:
     improvement. In-hand slip is bounded by a budget (a state coordinate accumulates it):
     ``slip_factor`` (2) times the robust greedy plan's slip on the same task, or
     ``slip_budget`` (m) if given. ``harden``: on robust plans, re-aim the directions so that
-    the plan also keeps the mode open loop for the box vertices and random box points
-    (:func:`rrt_inhand.planning.certify.harden`).
+    the plan also keeps the mode open loop for the box vertices
+    (:func:`rrt_inhand.planning.certify.harden`, ``HARDEN_DRAWS`` random box points besides).
     """
 
     algorithm: str = "rrt"
@@ -250,7 +250,7 @@ class RRTPlanner:
                          report: _Progress | None = None) -> Plan:
         """Re-aim the search's plan into the exported robust cone (``final.robust_method``,
         the sound cone by default) and, with ``harden``, so that it also keeps the mode open
-        loop for the box vertices and random box points (:func:`planning.certify.harden`).
+        loop for the box vertices (:func:`planning.certify.harden`).
         Without a goal grasp every direction is chosen anew there, so the result depends on
         the search's plan only through its rotation increments (1 deg each on one-mode tasks)."""
         method = final.robust_method
