@@ -37,7 +37,9 @@ def backend() -> str:
     if not _BACKEND:
         mode = os.environ.get(ENV, "native")
         if mode not in MODES:
-            raise ValueError(f"{ENV}={mode!r}: expected one of {', '.join(MODES)}")
+            from .errors import BackendError
+
+            raise BackendError(f"{ENV}={mode!r}: expected one of {', '.join(MODES)}")
         chosen = "python"
         if mode in ("native", "auto"):
             from . import native

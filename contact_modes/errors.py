@@ -27,3 +27,7 @@ class ModelError(ContactModesError, ValueError):
 
 class ModeError(ContactModesError):
     """A contact mode is not supported by the mechanics or contradicts the geometry."""
+
+
+class BackendError(ContactModesError, ValueError):
+    """``CONTACT_MODES_JIT`` names no kernel backend (see :mod:`contact_modes._jit`)."""

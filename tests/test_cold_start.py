@@ -76,8 +76,14 @@ def test_numba_cold_cache_announced_once_then_warm(tmp_path):
 
 
 def test_unknown_backend_is_a_clear_error():
-    r = subprocess.run([sys.executable, "-c", "import contact_modes"], cwd=ROOT,
-                       env={**os.environ, "CONTACT_MODES_JIT": "fast"}, capture_output=True,
-                       text=True, timeout=120)
+    msg = "CONTACT_MODES_JIT='fast': expected one of native, auto, numba, now, off"
+    env = {**os.environ, "CONTACT_MODES_JIT": "fast"}
+    r = subprocess.run([sys.executable, "-c", "import contact_modes"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=120)
     assert r.returncode != 0
-    assert "CONTACT_MODES_JIT='fast': expected one of native, auto, numba, now, off" in r.stderr
+    assert f"BackendError: {msg}" in r.stderr
+    # the command line: one line and the bad-input exit code, no traceback
+    r = subprocess.run([sys.executable, "-m", "rrt_inhand", "cone", "s1-single-pivot",
+                        "--angle-deg", "60"], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert (r.returncode, r.stderr) == (2, f"rrt-inhand: error: {msg}\n")
