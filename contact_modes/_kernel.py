@@ -1,6 +1,8 @@
-"""Scalar closed-form motion-cone kernel (MECHANICS.md sections 3-5), JIT-compiled when numba is
-installed. Everything here takes plain floats and small arrays so that numba can compile it; the
-public, validated API lives in :mod:`contact_modes.cones`.
+"""Scalar closed-form motion-cone kernel (MECHANICS.md sections 3-5). This Python source is the
+reference: by default its C port (``_native/kernel.c``, the same operations in the same order)
+runs, else numba compiles it, else it runs as plain Python (:mod:`contact_modes._jit`).
+Everything here takes plain floats and small arrays so that numba can compile it; the public,
+validated API lives in :mod:`contact_modes.cones`.
 
 Notation: the load set ``WS = {G + t1 w1 + t2 w2 : t >= 0}`` (paper eq. 3) meets the limit
 surface ``W^T D W = 1`` (eq. 1, ``D = diag(1/tau)``) in an arc of the ellipse

@@ -1,7 +1,8 @@
 """Sound robust motion cones: each edge's worst case over the WHOLE uncertainty box, certified by
 branch and bound with interval forward-mode derivatives of the closed forms (docs/robust-cones.md).
 
-Numba-compiled like :mod:`contact_modes._kernel`. Notation (MECHANICS.md 3-5): box coordinates
+The reference for its C port ``_native/sound.c`` (the default backend, the same bits), like
+:mod:`contact_modes._kernel`. Notation (MECHANICS.md 3-5): box coordinates
 ``z`` in ``[-1, 1]^D``; per point the cone is ``[lo(z), hi(z)]``. The lower edge's worst case is
 ``max_z lo(z)``, the upper edge's ``min_z hi(z)``; we bound ``f(z) = lo(z)`` (side 0) and
 ``f(z) = -hi(z)`` (side 1) from above.
