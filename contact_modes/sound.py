@@ -1028,6 +1028,10 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         blo[0, i] = -1.0
         bhi[0, i] = 1.0
     top = 1
+    # a box reduced to the worst face of its monotone dimensions carries the candidate whose
+    # monotonicity allowed it (kind, psi), -1: none (docs/robust-cones.md, monotone faces)
+    pink = np.full(budget + 2, -1, dtype=np.int64)
+    pinp = np.zeros(budget + 2)
     L = L0
     U = -1e300
     pc = np.empty(8)
@@ -1037,6 +1041,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     zf = np.empty(ndim)
     zf2 = np.empty(ndim)
     gmax = np.empty(ndim)
+    mono = np.zeros(ndim, dtype=np.bool_)
     WC = np.zeros((6, n, 2))
     RC = np.zeros((4, n, 2))
     LC = np.zeros((3, n, 2))
@@ -1044,6 +1049,11 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         top -= 1
         zlo = blo[top].copy()
         zhi = bhi[top].copy()
+        pk = pink[top]
+        pp = pinp[top]
+        reduce = False
+        rk = -1
+        rp = 0.0
         boxes += 1
         if boxes > budget:
             stats[0] += boxes
@@ -1091,7 +1101,11 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 jk = np.empty(2, dtype=np.int64)
                 jp = np.empty(2)
                 good = True
-                if kind == K.KIND_SLIDE1:
+                if pk >= 0:
+                    jk[0] = pk  # the candidate that bounds the box this face came from
+                    jp[0] = pp
+                    nj = 1
+                elif kind == K.KIND_SLIDE1:
                     jk[0] = kd
                     jp[0] = 0.0
                     nj = 1
@@ -1144,6 +1158,9 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             break
                         stats[1] += 1
                         if amode == 2:
+                            if pk >= 0:
+                                good = False  # admissible on the face (it was on its box)
+                                break
                             continue  # inadmissible on the whole sub-box: not needed
                         if amode == 1:
                             ub = max(ub, A[0, 1])  # value enclosure over the admissible part
@@ -1157,6 +1174,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         for i in range(ndim):
                             glo = A[i + 1, 0]
                             ghi = A[i + 1, 1]
+                            mono[i] = (glo > 0.0 or ghi < 0.0) and zhi[i] > zlo[i]
                             if glo > 0.0:
                                 zf[i] = zhi[i]
                                 gmax[i] = 0.0
@@ -1199,9 +1217,13 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         nfree = 0
                         ifree = -1
                         for i in range(ndim):
-                            if not (A[i + 1, 0] > 0.0 or A[i + 1, 1] < 0.0):
+                            if not (A[i + 1, 0] > 0.0 or A[i + 1, 1] < 0.0) and zhi[i] > zlo[i]:
                                 nfree += 1
                                 ifree = i
+                        if nj == 1 and mono.any():
+                            reduce = True  # the one candidate bounds f and is monotone there
+                            rk = kq
+                            rp = jp[q]
                         if nfree == 1:
                             zf2[:] = zf
                             zf2[ifree] = zlo[ifree]
@@ -1256,6 +1278,24 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 U = ub
             stats[2] += 1
             continue
+        if reduce:
+            # monotone reduction: f <= c (the one candidate) on the box and c is monotone in the
+            # dimensions `mono`, so max f <= max c over the face where they sit at their worst
+            # bound; go on with that face and c alone
+            if top + 1 > budget:
+                stats[0] += boxes
+                stats[3] += 1
+                return R_UNCERTIFIED, 0.0
+            blo[top] = zlo
+            bhi[top] = zhi
+            for i in range(ndim):
+                if mono[i]:
+                    blo[top, i] = zf[i]
+                    bhi[top, i] = zf[i]
+            pink[top] = rk
+            pinp[top] = rp
+            top += 1
+            continue
         # subdivide
         if split_dim >= 0 and zhi[split_dim] - zlo[split_dim] < 1e-6:
             split_dim = -1
@@ -1276,6 +1316,10 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         blo[top + 1] = zlo
         bhi[top + 1] = zhi
         blo[top + 1, split_dim] = mid
+        pink[top] = pk
+        pinp[top] = pp
+        pink[top + 1] = pk
+        pinp[top + 1] = pp
         top += 2
     stats[0] += boxes
     return R_OK, U

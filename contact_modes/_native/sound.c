@@ -1682,7 +1682,8 @@ static double line_search(int side, double ref, double L, const double *fv, int6
  * boxes, interval evaluations, pruned, budget hit. blo, bhi: the box stack, (budget + 2, ndim). */
 static int edge_bound(int side, double ref, double L0, double phi, double gx, double gy,
                       const k_mode *md, const k_sound *sp, const double *fv, int64_t nfv,
-                      int64_t *stats, double *blo, double *bhi, double *bound)
+                      int64_t *stats, double *blo, double *bhi, int64_t *pin_k, double *pin_p,
+                      double *bound)
 {
     int64_t ndim = sp->ndim;
     int64_t budget = sp->budget;
@@ -1699,6 +1700,12 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         bhi[i] = 1.0;
     }
     top = 1;
+    /* a box reduced to the worst face of its monotone dimensions carries the candidate whose
+     * monotonicity allowed it (kind, psi), -1: none (docs/robust-cones.md, monotone faces) */
+    int64_t *pink = pin_k;
+    double *pinp = pin_p;
+    pink[0] = -1;
+    pinp[0] = 0.0;
     double L = L0;
     double U = -1e300;
     double pc[8] = {0.0};
@@ -1707,6 +1714,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     double zlo[MAX_UNCERTAIN_DIMS], zhi[MAX_UNCERTAIN_DIMS];
     double zc[MAX_UNCERTAIN_DIMS], zf[MAX_UNCERTAIN_DIMS], zf2[MAX_UNCERTAIN_DIMS];
     double gmax[MAX_UNCERTAIN_DIMS];
+    int mono[MAX_UNCERTAIN_DIMS];
     dual WC[6], RC[4], LC[3];
     for (int q = 0; q < 6; q++)
         d_const(0.0, n, &WC[q]);
@@ -1720,6 +1728,11 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         top -= 1;
         memcpy(zlo, blo + top * ndim, sizeof(double) * ndim);
         memcpy(zhi, bhi + top * ndim, sizeof(double) * ndim);
+        int64_t pk = pink[top];
+        double pp = pinp[top];
+        int reduce = 0;
+        int64_t rk = -1;
+        double rp = 0.0;
         boxes += 1;
         if (boxes > budget) {
             stats[0] += boxes;
@@ -1772,7 +1785,11 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                 int64_t jk[2] = {0, 0};
                 double jp[2] = {0.0, 0.0};
                 int good = 1;
-                if (kind == K_KIND_SLIDE1) {
+                if (pk >= 0) {
+                    jk[0] = pk;  /* the candidate that bounds the box this face came from */
+                    jp[0] = pp;
+                    nj = 1;
+                } else if (kind == K_KIND_SLIDE1) {
                     jk[0] = kd;
                     jp[0] = 0.0;
                     nj = 1;
@@ -1832,8 +1849,13 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                             break;
                         }
                         stats[1] += 1;
-                        if (amode == 2)
+                        if (amode == 2) {
+                            if (pk >= 0) {
+                                good = 0;  /* admissible on the face (it was on its box) */
+                                break;
+                            }
                             continue;  /* inadmissible on the whole sub-box: not needed */
+                        }
                         if (amode == 1) {
                             ub = PYMAX(ub, A.v[0][1]);  /* value enclosure over the admissible part */
                             if (hint >= 0 && zhi[hint] - zlo[hint] > 1e-6 && best_w < 1e6) {
@@ -1848,6 +1870,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                         for (int64_t i = 0; i < ndim; i++) {
                             double glo = A.v[i + 1][0];
                             double ghi = A.v[i + 1][1];
+                            mono[i] = (glo > 0.0 || ghi < 0.0) && zhi[i] > zlo[i];
                             if (glo > 0.0) {
                                 zf[i] = zhi[i];
                                 gmax[i] = 0.0;
@@ -1894,11 +1917,18 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                          * values there and the derivative interval [-qn, pn] (two lines) */
                         int nfree = 0;
                         int64_t ifree = -1;
+                        int any_mono = 0;
                         for (int64_t i = 0; i < ndim; i++) {
-                            if (!(A.v[i + 1][0] > 0.0 || A.v[i + 1][1] < 0.0)) {
+                            if (!(A.v[i + 1][0] > 0.0 || A.v[i + 1][1] < 0.0) && zhi[i] > zlo[i]) {
                                 nfree += 1;
                                 ifree = i;
                             }
+                            any_mono |= mono[i];
+                        }
+                        if (nj == 1 && any_mono) {
+                            reduce = 1;  /* the one candidate bounds f and is monotone there */
+                            rk = kq;
+                            rp = jp[q];
                         }
                         if (nfree == 1) {
                             memcpy(zf2, zf, sizeof(double) * ndim);
@@ -1960,6 +1990,29 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             stats[2] += 1;
             continue;
         }
+        if (reduce) {
+            /* monotone reduction: f <= c (the one candidate) on the box and c is monotone in
+             * the dimensions `mono`, so max f <= max c over the face where they sit at their
+             * worst bound; go on with that face and c alone */
+            if (top + 1 > budget) {
+                stats[0] += boxes;
+                stats[3] += 1;
+                *bound = 0.0;
+                return R_UNCERTIFIED;
+            }
+            memcpy(blo + top * ndim, zlo, sizeof(double) * ndim);
+            memcpy(bhi + top * ndim, zhi, sizeof(double) * ndim);
+            for (int64_t i = 0; i < ndim; i++) {
+                if (mono[i]) {
+                    blo[top * ndim + i] = zf[i];
+                    bhi[top * ndim + i] = zf[i];
+                }
+            }
+            pink[top] = rk;
+            pinp[top] = rp;
+            top += 1;
+            continue;
+        }
         /* subdivide */
         if (split_dim >= 0 && zhi[split_dim] - zlo[split_dim] < 1e-6)
             split_dim = -1;
@@ -1985,6 +2038,10 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         memcpy(blo + (top + 1) * ndim, zlo, sizeof(double) * ndim);
         memcpy(bhi + (top + 1) * ndim, zhi, sizeof(double) * ndim);
         blo[(top + 1) * ndim + split_dim] = mid;
+        pink[top] = pk;
+        pinp[top] = pp;
+        pink[top + 1] = pk;
+        pinp[top + 1] = pp;
         top += 2;
     }
     stats[0] += boxes;
@@ -2036,9 +2093,12 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
         L0 = PYMAX(L0, lu);
         L1 = PYMAX(L1, -hu);
     }
-    /* the box stack of edge_bound, (budget + 2, ndim) lower and upper corners */
+    /* the box stack of edge_bound: (budget + 2, ndim) lower and upper corners, and per box the
+     * candidate a monotone reduction pinned */
     int64_t rows = sp->budget + 2;
-    double *blo = malloc(sizeof(double) * (size_t)(rows * ndim) * 2);
+    /* one allocation: the corners (rows, ndim) x 2, the pinned candidates' psi and kind (rows) */
+    double *blo = malloc(sizeof(double) * (size_t)(rows * ndim * 2 + rows)
+                         + sizeof(int64_t) * (size_t)rows);
     if (blo == NULL) {
         out[0] = NAN;
         out[1] = NAN;
@@ -2047,8 +2107,11 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
         return R_UNCERTIFIED;  /* no memory for the search: not certified (empty, to stay sound) */
     }
     double *bhi = blo + rows * ndim;
+    double *pin_p = bhi + rows * ndim;
+    int64_t *pin_k = (int64_t *)(pin_p + rows);
     double u0, u1;
-    int code = edge_bound(0, ref, L0, phi, gx, gy, md, sp, fv0, n, stats, blo, bhi, &u0);
+    int code = edge_bound(0, ref, L0, phi, gx, gy, md, sp, fv0, n, stats, blo, bhi, pin_k, pin_p,
+                          &u0);
     if (code != R_OK) {
         free(blo);
         out[0] = NAN;
@@ -2056,7 +2119,7 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
         *st = code == R_EMPTY ? (int64_t)u0 : K_OK;
         return code;
     }
-    code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, &u1);
+    code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, pin_k, pin_p, &u1);
     free(blo);
     if (code != R_OK) {
         out[0] = NAN;
