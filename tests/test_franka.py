@@ -58,6 +58,7 @@ class _Lines:
     def __init__(self, stream) -> None:
         self.q: queue.Queue = queue.Queue()
         self.all: list[str] = []
+        self.ended = threading.Event()
         threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
 
     def _pump(self, stream) -> None:
@@ -65,6 +66,13 @@ class _Lines:
             self.all.append(line)
             self.q.put(line)
         self.q.put(None)
+        self.ended.set()
+
+    def rest(self, timeout: float) -> list[str]:
+        """Every line, once the stream has ended (the process exited and its last lines are
+        read: a process's exit does not mean this thread has read them yet)."""
+        assert self.ended.wait(timeout), f"stream still open; output so far:\n{''.join(self.all)}"
+        return self.all
 
     def wait_for(self, pred, timeout: float) -> str:
         end = time.monotonic() + timeout
@@ -234,7 +242,7 @@ def test_s1_robust_plan_on_franky_sim(franka_sim, s1_plan, tmp_path):
     assert c["label"].startswith("vertex 0") and c["max_slip"] < 1e-3
     assert rep["max_gap"] < 5e-4
     assert sim.stop() == 0
-    assert any("stopped after" in s for s in sim.out.all)
+    assert any("stopped after" in s for s in sim.out.rest(timeout=10))
 
 
 @needs_franky
@@ -265,9 +273,10 @@ def test_server_killed_mid_motion_exit_4_within_1s(franka_sim, s1_plan, query, w
             ex.kill()
             ex.wait(timeout=5)
     sim.proc.wait(timeout=5)
-    assert code == 4, "".join(err.all)
+    lines = err.rest(timeout=10)
+    assert code == 4, "".join(lines)
     assert dt < 1.0, f"exit {dt:.3f} s after the kill"
-    assert any("robot fault" in s and why in s for s in err.all), "".join(err.all)
+    assert any("robot fault" in s and why in s for s in lines), "".join(lines)
 
 
 @needs_franky
