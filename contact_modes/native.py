@@ -150,19 +150,14 @@ def _batch(grasp_off, com, mass, verts, surf_mu, corner_mu, tau) -> KBatch:
                   _ptr(corner_mu), _ptr(tau))
 
 
-def _single_mode(ctype, cidx, eidx, along, snormal, kind=0, omega=1.0, slide=None) -> KMode:
-    sl = np.zeros(2) if slide is None else slide
-    return KMode(int(kind), float(omega), _ptr(ctype), _ptr(cidx), _ptr(eidx), _ptr(along),
-                 _ptr(sl), _ptr(snormal))
-
-
 # ------------------------------------------------------------------------------------------
 # wrappers with the signatures of contact_modes._kernel
 # ------------------------------------------------------------------------------------------
 
 def contact_geometry(j, phi, gx, gy, ctype, cidx, eidx, along, snormal, verts, surf_mu, corner_mu):
     out = np.empty(5)
-    md = _single_mode(ctype, cidx, eidx, along, snormal)
+    # contact geometry reads no kind, rotation sense or slide: NULL for the slide array
+    md = KMode(0, 1.0, _ptr(ctype), _ptr(cidx), _ptr(eidx), _ptr(along), 0, _ptr(snormal))
     load().k_contact_geometry(int(j), float(phi), float(gx), float(gy), ctypes.byref(md),
                               _ptr(verts), verts.shape[0], _ptr(surf_mu), _ptr(corner_mu),
                               _ptr(out))
