@@ -214,6 +214,13 @@ def test_bad_task_frame_is_exit_2(s1_plan, tmp_path):
     assert "x_axis must be horizontal" in r.stderr
 
 
+def test_bad_lockstep_is_exit_2():
+    r = subprocess.run(_cli("franka-sim", "s1-single-pivot", "--lockstep-ms", "-1"), cwd=REPO,
+                       env=_env(), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "--lockstep-ms must be a number in [0, 100], got '-1'" in r.stderr
+
+
 def test_out_of_limit_trajectory_refused_without_a_robot(s1_plan):
     """prepare() refuses before connect: no robot at that address is needed at all."""
     from rrt_inhand.errors import RobotError
@@ -224,6 +231,87 @@ def test_out_of_limit_trajectory_refused_without_a_robot(s1_plan):
     with pytest.raises(RobotError, match="refused before motion.*workspace"):
         execute(json.loads(s1_plan.read_text()), None, drv)
     assert drv.robot is None  # never connected
+
+
+# -- the end of a motion, supervised on the robot's clock (no robot: a scripted stand-in) ------
+class _ScriptedRobot:
+    """``join_motion`` advances the robot clock by its timeout (robot time = wall time here)
+    and the TCP follows ``tcp(t)``; the motion reports its end at ``t_end`` (None: never)."""
+
+    def __init__(self, tcp, t_end):
+        self.tcp, self.t_end, self.t_ms = tcp, t_end, 0
+        self.state = self
+        self.time = self
+        self.current_cartesian_state = self
+        self.pose = self
+        self.end_effector_pose = self
+
+    def to_msec(self):
+        return self.t_ms
+
+    @property
+    def translation(self):
+        return self.tcp(self.t_ms * 1e-3)
+
+    def join_motion(self, timeout):
+        self.t_ms += round(timeout * 1e3)
+        return self.t_end is not None and self.t_ms * 1e-3 >= self.t_end
+
+
+def _supervised(tcp, t_end, planned=1.0):
+    """A driver mid-motion along a 10 mm straight path planned to take ``planned`` s."""
+    from rrt_inhand.execution.franka import MappedMotion
+
+    drv = FrankaDriver("127.0.0.1", observer=None, watchdog=60.0)
+    wp = np.array([[0.5, 0.0, 0.3], [0.5, 0.005, 0.3], [0.5, 0.01, 0.3]])
+    z = np.zeros((3, 3))
+    drv._mapped = MappedMotion(t=np.array([0.0, planned / 2, planned]), p=wp, v=z,
+                               wp_t=np.array([0.0, planned / 2, planned]), wp_p=wp, wp_v=z,
+                               quat=np.array([0.0, 0.0, 0.0, 1.0]), max_speed=0.0,
+                               max_accel=0.0)
+    drv.robot = _ScriptedRobot(tcp, t_end)
+    drv._robot_t0, drv._robot_time = 0.0, -1
+    return drv
+
+
+def _along(speed):  # m/s along the path, stopping at its end (10 mm)
+    return lambda t: np.array([0.5, min(0.01, speed * t), 0.3])
+
+
+def test_path_progress_is_the_arc_length_of_the_nearest_point():
+    drv = _supervised(_along(0.0), None)
+    # 10 mm path along base y: a point 2 mm off the path at y = 7 mm projects to 7 mm
+    assert drv._path_progress(np.array([0.502, 0.007, 0.3])) == pytest.approx(0.007, abs=1e-12)
+    assert drv._path_progress(np.array([0.5, -0.003, 0.3])) == pytest.approx(0.0, abs=1e-12)
+    assert drv._path_progress(np.array([0.5, 0.02, 0.3])) == pytest.approx(0.01, abs=1e-12)
+
+
+def test_stretched_motion_that_keeps_moving_finishes():
+    """3.5x slower than planned (a client missing cycles): past the old 'duration + 2 s'
+    deadline, under the new cap of 3x + 2 s, progressing all along: no fault."""
+    drv = _supervised(_along(0.01 / 3.5), t_end=3.5)
+    drv._join_motion()
+    assert drv.robot.t_ms == 3500 and not drv._faulted
+
+
+def test_stalled_motion_faults_2s_after_its_last_progress():
+    from rrt_inhand.errors import RobotError
+
+    stuck = lambda t: np.array([0.5, min(0.003, 0.01 * t), 0.3])  # noqa: E731  3 mm, then stops
+    drv = _supervised(stuck, t_end=None)
+    with pytest.raises(RobotError, match="no progress along its path for 2.0 s"):
+        drv._join_motion()
+    # the last 0.05 mm of progress came at 0.30 s (3 mm at 10 mm/s): the fault 2 s later
+    assert 2.30 < drv.robot.t_ms * 1e-3 <= 2.34 and drv._faulted
+
+
+def test_creeping_motion_faults_at_3x_planned_plus_2s():
+    from rrt_inhand.errors import RobotError
+
+    drv = _supervised(_along(0.01 / 8.0), t_end=None)  # progress never stalls, never ends
+    with pytest.raises(RobotError, match=r"did not finish 5.0 s .*3x its planned 1.0 s"):
+        drv._join_motion()
+    assert 5.0 < drv.robot.t_ms * 1e-3 <= 5.04
 
 
 # -- against franky-sim ------------------------------------------------------------------------
@@ -241,6 +329,9 @@ def test_s1_robust_plan_on_franky_sim(franka_sim, s1_plan, tmp_path):
     (c,) = rep["contacts"]
     assert c["label"].startswith("vertex 0") and c["max_slip"] < 1e-3
     assert rep["max_gap"] < 5e-4
+    # lockstep: no missed control cycles, so the motion keeps the plan's timing on the robot
+    # clock (within franky's 10 ms settle at the end and the first cycles)
+    assert rep["robot_motion_time"] == pytest.approx(rep["trajectory_duration"], abs=0.1)
     assert sim.stop() == 0
     assert any("stopped after" in s for s in sim.out.rest(timeout=10))
 

@@ -25,6 +25,19 @@ def _loopback(text: str) -> str:
     return text
 
 
+def _lockstep(text: str) -> float:
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not 0.0 <= v <= 100.0:
+        raise argparse.ArgumentTypeError(f"--lockstep-ms must be a number in [0, 100], got "
+                                         f"{text!r}")
+    return v
+
+
 def register(sub) -> None:
     s = sub.add_parser("franka-sim", help="simulated Franka FR3 (franky-sim, MuJoCo) with a "
                        "scenario's object, for --robot franka://HOST")
@@ -35,6 +48,9 @@ def register(sub) -> None:
     s.add_argument("--plan", help="take the start pose from this plan (default: the "
                    "scenario's task start, which is where its plans start)")
     s.add_argument("--render", action="store_true", help="open MuJoCo's viewer")
+    s.add_argument("--lockstep-ms", type=_lockstep, default=3.0, metavar="MS",
+                   help="during a motion, wait up to MS ms (wall) for the client's command "
+                        "before each tick (default 3; 0 = never, as a real robot)")
     s.add_argument("--check", action="store_true",
                    help="no server: check the task frame kinematically (IK reach, arm vs "
                         "environment, hand body vs object) at the start, or along --plan; "
@@ -74,5 +90,6 @@ def run(args) -> int:
                              "poses (see above)")
         print(f"franka-sim --check: {len(poses)} poses clear")
         return EXIT_OK
-    serve(scenario, poses[0], tf, host=args.host, render=args.render)
+    serve(scenario, poses[0], tf, host=args.host, render=args.render,
+          lockstep=args.lockstep_ms * 1e-3)
     return EXIT_OK

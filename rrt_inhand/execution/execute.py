@@ -108,6 +108,9 @@ class ExecutionReport:
     final pose, ``goal_angle_error`` / ``goal_grasp_error`` with the task's goal (the latter
     None without a goal grasp). ``send_interval_p50/p99`` are the inter-send intervals (s) of
     a real-time run; ``realtime_factor`` is the simulator's simulated/wall time;
+    ``robot_motion_time`` the motion's duration on the robot's own clock (s; a driver that
+    runs its own motion, e.g. the Franka, reports it: above ``trajectory_duration`` when the
+    client missed control cycles);
     ``plan_check`` what the pre-flight check measured (:class:`.check.PlanCheck` as a dict)."""
 
     outcome: str
@@ -136,6 +139,7 @@ class ExecutionReport:
     send_interval_p50: float | None = None
     send_interval_p99: float | None = None
     realtime_factor: float | None = None
+    robot_motion_time: float | None = None
     plan_check: dict | None = None
     extra: dict = field(default_factory=dict)
 
@@ -393,6 +397,9 @@ class _Run:
         rtf = getattr(self.driver, "realtime_factor", None)
         if isinstance(rtf, float) and math.isfinite(rtf):
             kw["realtime_factor"] = rtf
+        rmt = getattr(self.driver, "motion_robot_time", None)
+        if isinstance(rmt, float) and math.isfinite(rmt):
+            kw["robot_motion_time"] = rmt
         return ExecutionReport(
             outcome=outcome, reason=reason, setpoints_sent=self.sent, setpoints_total=self.n,
             trajectory_duration=self.traj.duration, wall_time=time.perf_counter() - self.wall0,

@@ -18,11 +18,13 @@ simulator has released the object into the hand, pre-loads the environment conta
 reaches 0.85 of the grasp's force limit), and builds the motion shifted by that pre-load; the
 first ``send`` starts the motion asynchronously, later ones poll it and return the measured TCP
 (mapped back to the plan's world, pre-load removed) and the observed object; ``stop`` waits for
-the motion's end (its duration + 2 s of robot time). Any franky exception (reflex, control or
-network error, raised as ``franky.*Exception`` or, for a lost link, ``RuntimeError``), a robot
-state clock that stops for ``watchdog`` s (libfranka itself notices a dead link only after about
-2 s), or a collision the simulator's observer reports stops the robot and ends in
-:class:`RobotError` with the message (the CLI's exit 4).
+the motion's end on the robot's clock: it faults when the TCP has not advanced along the path for
+2 s of robot time, or after 3x the planned duration + 2 s (a client that misses control cycles
+stretches the motion: franky extrapolates and re-times the current waypoint). Any franky
+exception (reflex, control or network error, raised as ``franky.*Exception`` or, for a lost
+link, ``RuntimeError``), a robot state clock that stops for ``watchdog`` s (libfranka itself
+notices a dead link only after about 2 s), or a collision the simulator's observer reports
+stops the robot and ends in :class:`RobotError` with the message (the CLI's exit 4).
 
 The object is observed only through an observer: franka-sim's UDP side channel (``observer=
 "HOST:PORT"``; ``"auto"`` probes ``HOST:1339`` on loopback hosts only; requests are numbered and
@@ -264,6 +266,10 @@ HAND_MAX_FORCE = 70.0  # N, Franka Hand continuous grasp force
 HAND_MAX_WIDTH = 0.08  # m
 OBS_PORT = 1339  # franka-sim's object-state side channel (UDP), next to 1337/1338
 _ZOMBIES: list = []
+# The end of a motion (FrankaDriver._join_motion): robot-time limits.
+STALL_TIME = 2.0  # s without PROGRESS_STEP of advance along the path: stuck
+PROGRESS_STEP = 5e-5  # m
+OVERRUN_FACTOR = 3.0  # x the planned duration (+ STALL_TIME): a motion that never ends
 
 
 def _franky():
@@ -779,8 +785,53 @@ class FrankaDriver:
             raise RobotError("franka: not connected")
         return self._state
 
+    def _path_progress(self, p_base: np.ndarray) -> float:
+        """Arc length (m) of the point of the mapped waypoint polyline nearest ``p_base``."""
+        w = self._mapped.wp_p
+        if len(w) < 2:
+            return 0.0
+        seg = np.diff(w, axis=0)
+        L2 = np.einsum("ij,ij->i", seg, seg)
+        u = np.clip(np.einsum("ij,ij->i", p_base - w[:-1], seg) / np.maximum(L2, 1e-300), 0, 1)
+        d = np.linalg.norm(w[:-1] + u[:, None] * seg - p_base, axis=1)
+        k = int(np.argmin(d))
+        s0 = np.concatenate([[0.0], np.cumsum(np.sqrt(L2))])
+        return float(s0[k] + u[k] * math.sqrt(L2[k]))
+
+    def _join_motion(self) -> None:
+        """Wait for the motion's end, judged on the ROBOT's clock and the robot's own motion:
+        :class:`RobotError` when the TCP has not advanced ``PROGRESS_STEP`` along the path for
+        ``STALL_TIME`` s of robot time, or the motion has run ``OVERRUN_FACTOR`` x its planned
+        time + ``STALL_TIME`` s; the watchdog catches a robot clock that stops.
+
+        Why not a fixed deadline: when the client misses control cycles (a loaded host, no
+        real-time kernel), franky extrapolates and Ruckig re-times the current waypoint from
+        there, so the motion stretches in robot time while it still follows the path."""
+        dur = float(self._mapped.t[-1]) if self._mapped is not None else 0.0
+        t_cap = self._robot_t0 + OVERRUN_FACTOR * dur + STALL_TIME
+        s_best, t_best = -math.inf, self._robot_t0
+        while not self.robot.join_motion(timeout=0.02):
+            self._watch()
+            t = self._robot_time * 1e-3
+            if self._mapped is not None:
+                p = np.asarray(self.robot.current_cartesian_state.pose.end_effector_pose
+                               .translation)
+                s = self._path_progress(p)
+                if s > s_best + PROGRESS_STEP:
+                    s_best, t_best = s, t
+            if t - t_best > STALL_TIME:
+                self._faulted = True
+                raise RobotError(f"franka: the motion made no progress along its path for "
+                                 f"{t - t_best:.1f} s (robot time), {t - self._robot_t0:.1f} s "
+                                 f"after it started (planned {dur:.1f} s)")
+            if t > t_cap:
+                self._faulted = True
+                raise RobotError(f"franka: the motion did not finish {t_cap - self._robot_t0:.1f}"
+                                 f" s (robot time) after it started ({OVERRUN_FACTOR:g}x its "
+                                 f"planned {dur:.1f} s + {STALL_TIME:g} s)")
+
     def stop(self) -> RobotState:
-        """At the end: wait for the motion to finish (its time + 2 s), watching the state clock.
+        """At the end: wait for the motion to finish (:meth:`_join_motion`).
         After a fault: ``robot.stop()`` (it fails fast on a dead link) and no blocking call."""
         if self.robot is None:
             raise RobotError("franka: not connected")
@@ -797,16 +848,7 @@ class FrankaDriver:
             return self._state
         try:
             if self._started:
-                # The motion ends by its duration + 2 s of ROBOT time (a simulator may run
-                # slower than real time); the watchdog catches a robot clock that stops.
-                dur = float(self._mapped.t[-1]) if self._mapped is not None else 0.0
-                t_end = self._robot_t0 + dur + 2.0
-                while not self.robot.join_motion(timeout=0.02):
-                    self._watch()
-                    if self._robot_time * 1e-3 > t_end:
-                        self._faulted = True
-                        raise RobotError(f"franka: the motion did not finish {dur + 2.0:.1f} s "
-                                         "(robot time) after it started")
+                self._join_motion()
                 self.motion_wall_time = time.perf_counter() - self._t_start
                 self.motion_robot_time = self.robot.state.time.to_sec() - self._robot_t0
                 self._started = False

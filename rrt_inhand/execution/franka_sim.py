@@ -17,13 +17,18 @@ real FR3) and adds, placed in the robot base frame by the task frame (:mod:`.tas
   normal force, pad forces, whether the weld still holds).
 
 The loop steps at 1 kHz against deadlines (franky-sim's own loop sleeps 1 ms after each tick and
-runs at 0.74-0.89 real time here). The timestep (1 ms) and gravity are franky-sim's.
+runs at 0.74-0.89 real time here). The timestep (1 ms) and gravity are franky-sim's. During a
+motion each tick first waits up to ``lockstep`` s (default 3 ms, 0 = never) for the client's
+command: a simulator slower than real time (0.25 real time on a loaded 2-core host) otherwise
+steps before the answer arrives, the client sees gaps in the robot clock, and franky's
+extrapolation and re-timing make its waypoint motion reverse and stall.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import select
 import signal
 import socket
 import threading
@@ -43,6 +48,7 @@ from rrt_inhand.execution.sim import _nearest_face, _polygon_inertia, object_con
 
 __all__ = ["FR3Kinematics", "FrankaSimOptions", "FrankaSimServer", "serve", "start_pose_from_scenario"]
 
+LOCKSTEP = 3e-3  # s (wall) the loop waits for the client's command during a motion
 _TCP_IN_HAND = 0.1034  # m, TCP along the hand z axis (franky-sim / Franka Hand)
 _PAD_FACE_Y = 0.0015  # m, finger-frame y of the stock pad's inner face
 _PAD_Z = 0.045  # m, finger-frame z of the TCP (finger body at 0.0584 in the hand)
@@ -159,7 +165,7 @@ class FrankaSimServer:
 
     def __init__(self, scenario: Mapping, start: StartPose, tf: TaskFrame, *,
                  host: str | None = None, render: bool = False,
-                 options: FrankaSimOptions | None = None) -> None:
+                 options: FrankaSimOptions | None = None, lockstep: float = LOCKSTEP) -> None:
         from franky_sim.mujoco_simulator import MujocoSimulator
 
         self.opt = options or FrankaSimOptions()
@@ -187,6 +193,8 @@ class FrankaSimServer:
         self._held = True
         self._release_count = 0
         self.overruns = 0
+        self.lockstep = lockstep
+        self.lockstep_timeouts = 0
         self.ticks = 0
         self.wall = 0.0
 
@@ -424,6 +432,19 @@ class FrankaSimServer:
             except OSError:
                 pass
 
+    def _await_command(self, rs) -> None:
+        """During a motion, wait up to ``lockstep`` s (wall) for the client's answer to the
+        last state before stepping: a simulator that runs slower than real time would
+        otherwise step before the answer arrives, and the client, seeing gaps in the robot
+        clock, extrapolates (franky re-times its current waypoint each time; measured here,
+        that makes the commanded motion reverse and stall). A real FR3 does not wait, but it
+        keeps 1 kHz."""
+        sock = getattr(rs, "_FrankaServer__udp_socket", None)  # franky-sim keeps it private
+        if sock is not None:
+            r, _, _ = select.select([sock], [], [], self.lockstep)
+            if not r:
+                self.lockstep_timeouts += 1
+
     def run(self, duration: float | None = None) -> None:
         """Step at 1 kHz against wall-clock deadlines until ``stop()`` (or ``duration`` s)."""
         period = 1e-3
@@ -432,7 +453,10 @@ class FrankaSimServer:
         t_next = t0
         end = None if duration is None else t0 + duration
         srv = self.server
+        rs = srv.robot_servers[0]
         while self.running:
+            if self.lockstep > 0 and rs.current_motion_id:
+                self._await_command(rs)
             srv.run_once(realtime=False)
             self._serve_obs()
             self.ticks += 1
@@ -478,13 +502,13 @@ def start_pose_from_scenario(scenario: Mapping) -> StartPose:
 
 
 def serve(scenario: Mapping, start: StartPose, tf: TaskFrame, *, host: str | None = None,
-          render: bool = False, out=None) -> FrankaSimServer:
+          render: bool = False, out=None, lockstep: float = LOCKSTEP) -> FrankaSimServer:
     """Build, start and run until SIGINT/SIGTERM (handled: a clean stop, sockets closed);
     prints the host to connect to, then a summary line."""
     import sys
 
     out = out or sys.stdout
-    srv = FrankaSimServer(scenario, start, tf, host=host, render=render)
+    srv = FrankaSimServer(scenario, start, tf, host=host, render=render, lockstep=lockstep)
     stop = threading.Event()
 
     def on_signal(signum, frame):
@@ -510,7 +534,8 @@ def serve(scenario: Mapping, start: StartPose, tf: TaskFrame, *, host: str | Non
     finally:
         rtf = srv.ticks * 1e-3 / srv.wall if srv.wall > 0 else float("nan")
         print(f"franka-sim: stopped after {srv.ticks * 1e-3:.2f} s simulated, real-time factor "
-              f"{rtf:.3f}, {srv.overruns} overruns", file=out, flush=True)
+              f"{rtf:.3f}, {srv.overruns} overruns, {srv.lockstep_timeouts} lockstep timeouts",
+              file=out, flush=True)
         srv.close()
         for sig, h in old.items():
             signal.signal(sig, h)
