@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy import optimize
 
 from . import _kernel as K
 from . import native
@@ -565,6 +564,8 @@ def box_robust_cone(scn: Scenario, angle: float, grasp, mode: ContactMode,
         val = lo1 if which == 0 else np.where(np.isnan(a), ref - 10.0, lo1 + (b - a))
         f = sign * val
         return float(f[0]), (f[1:] - f[0]) / steps
+
+    from scipy import optimize  # only this comparison method needs it (0.5 s to import)
 
     bounds = [(-1.0, 1.0)] * d
     for which, order in ((0, np.argsort(-lo_u)), (1, np.argsort(hi_u))):

@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from .enumerate import corner_face_coords
 from .geometry import distance_to_polygon_boundary, point_in_polygon, rot
@@ -195,6 +194,8 @@ def _bracket_root(fn, j: int, grid_s, grid_g, at, xtol: float) -> float | None:
         if ga[j] > 0.0 >= gb[j]:
             if gb[j] == 0.0:
                 return b
+            from scipy import optimize  # imported on the first guard that fires (0.5 s)
+
             return optimize.brentq(lambda s: fn(at(s).end) if s > 0 else f0, a, b, xtol=xtol,
                                    rtol=4 * np.finfo(float).eps)
     return None

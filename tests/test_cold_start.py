@@ -4,6 +4,7 @@ the command line) and pure Python. All three give the same bytes."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -87,3 +88,17 @@ def test_unknown_backend_is_a_clear_error():
                         "--angle-deg", "60"], cwd=ROOT, env=env, capture_output=True, text=True,
                        timeout=120)
     assert (r.returncode, r.stderr) == (2, f"rrt-inhand: error: {msg}\n")
+
+
+def test_plan_does_not_import_scipy_optimize(tmp_path):
+    """Only the comparison method ``box`` and a guard that fires need scipy.optimize (0.45-0.58 s
+    to import, measured): a plain S1 plan and its certificate run without it."""
+    code = ("import sys\n"
+            "from rrt_inhand.cli import main\n"
+            f"rc = main(['plan', 's1-single-pivot', '--out', {str(tmp_path / 'p.json')!r}])\n"
+            "assert rc == 0, rc\n"
+            "assert 'scipy.optimize' not in sys.modules\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert json.loads((tmp_path / "p.json").read_text())["stats"]["certified"] is True
