@@ -37,7 +37,6 @@ from rrt_inhand.experiments.campaign import (  # noqa: E402
     read_rows,
     run_campaign,
     sim_parameters,
-    unsimulated_dims,
 )
 from rrt_inhand.experiments.campaign_figure import success_grid  # noqa: E402
 from rrt_inhand.formats.scenario import load_scenario, scenario_to_dict  # noqa: E402
@@ -129,10 +128,20 @@ def test_draws_vertices_first_then_uniform_from_spawned_seeds():
     assert draw_spec(4, 300, seed=7).z == tuple(np.random.default_rng(far).uniform(-1, 1, 4))
 
 
+def _start(scenario: dict) -> dict:
+    """A plan's ``start`` for the scenario's task start."""
+    from contact_modes.geometry import rot
+    from contact_modes.kinematics import initial_state
+
+    st = initial_state(load_scenario(scenario["name"]))
+    g = np.asarray(st.origin) + rot(st.angle) @ np.asarray(st.grasp)
+    return {"angle": st.angle, "grasp": list(st.grasp), "gripper_world": g.tolist()}
+
+
 def test_true_parameters_from_box_coordinates(plan_dicts):
     plan = plan_dicts["robust"]
     g0 = plan["start"]["grasp"]
-    opts, true_scn, values = sim_parameters(plan["scenario"], g0, (1.0, -1.0, 0.5, 0.0))
+    opts, true_scn, values = sim_parameters(plan["scenario"], plan["start"], (1.0, -1.0, 0.5, 0.0))
     # S1: grasp +-3 mm, CoM (0.1, 0.041) +-3 mm (s1-single-pivot.toml)
     assert opts["true_grasp"] == pytest.approx((g0[0] + 0.003, g0[1] - 0.003), abs=1e-12)
     assert opts["true_com"] == pytest.approx((0.1015, 0.041), abs=1e-12)
@@ -142,16 +151,21 @@ def test_true_parameters_from_box_coordinates(plan_dicts):
                                     "grasp.position[1]": g0[1] - 0.003,
                                     "object.com[0]": 0.1015, "object.com[1]": 0.041})
     assert true_scn == plan["scenario"]
-    # S3: corner friction +- 0.05; S2: vertex 1 x +- 2 mm is drawn but kept nominal
+    assert "object_shift" not in opts  # the polygon is the plan's
+    # S3: corner friction +- 0.05; S2: vertex 1 x +- 2 mm, the object re-seated on its contacts
     s3 = scenario_to_dict(load_scenario("s3-edge-pivot-uncertain"))
-    o3, _, v3 = sim_parameters(s3, s3["grasp"]["position"], (0.0, 0.0, 0.0, -1.0))
+    o3, _, v3 = sim_parameters(s3, _start(s3), (0.0, 0.0, 0.0, -1.0))
     assert o3["true_friction"]["box-edge"] == pytest.approx(
         load_scenario("s3-edge-pivot-uncertain").corners[0].friction - 0.05)
     assert v3["corners.box-edge.friction[0]"] == o3["true_friction"]["box-edge"]
     s2 = scenario_to_dict(load_scenario("s2-two-point"))
-    _, t2, v2 = sim_parameters(s2, s2["grasp"]["position"], (0.0, 0.0, 1.0, 0.0, 0.0))
-    assert t2 == s2 and v2["object.vertices.1[0]"] == s2["object"]["vertices"][1][0]
-    assert unsimulated_dims(s2) == ["object.vertices.1[0]"] and unsimulated_dims(s3) == []
+    o2, t2, v2 = sim_parameters(s2, _start(s2), (0.0, 0.0, 1.0, 0.0, 0.0))
+    assert v2["object.vertices.1[0]"] == t2["object"]["vertices"][1][0] == pytest.approx(0.029)
+    assert t2["object"]["vertices"][0] == s2["object"]["vertices"][0]
+    # v0 stays on the floor, v1 (moved +2 mm along the object's x, at 40 deg) on the vertical
+    # wall: the origin moves by -2 mm cos(40 deg) along world x
+    assert o2["object_shift"] == pytest.approx((-0.002 * math.cos(math.radians(40.0)), 0.0),
+                                               abs=1e-12)
 
 
 def test_success_grid_counts_cells():

@@ -135,6 +135,41 @@ def test_convex_mesh_objects_and_corners_build():
     assert abs(state.obj.angle) < 1e-3 and math.dist(state.obj.grasp, (0.05, 0.03)) < 1e-4
 
 
+@pytest.mark.parametrize("shifted", [False, True])
+def test_a_longer_true_peg_is_seated_on_its_contacts_by_object_shift(shifted):
+    """S2 with vertex 1 at x + 2 mm (the campaign's vertex draw): at the plan's start (40 deg)
+    the object touches floor and wall only when shifted by -2 mm cos(40 deg) along x, the
+    shift ``campaign._object_shift`` computes (both origins solved on the start contacts)."""
+    from contact_modes.geometry import rot
+    from contact_modes.kinematics import initial_state
+    from rrt_inhand import load_scenario
+    from rrt_inhand.experiments.campaign import sim_parameters
+    from rrt_inhand.formats.scenario import scenario_to_dict
+
+    sc = load_scenario("s2-two-point")
+    st = initial_state(sc)
+    g = np.asarray(st.origin) + rot(st.angle) @ np.asarray(st.grasp)
+    start = {"angle": st.angle, "grasp": list(st.grasp), "gripper_world": g.tolist()}
+    opts, true_scn, _ = sim_parameters(scenario_to_dict(sc), start, (0.0, 0.0, 1.0, 0.0, 0.0))
+    assert opts["object_shift"] == pytest.approx((-0.002 * math.cos(math.radians(40)), 0.0),
+                                                 abs=1e-12)
+    kw = {"object_shift": opts["object_shift"]} if shifted else {}
+    drv = SimDriver(SimOptions(preload_force=5.0, **kw, **FAST))
+    state = drv.connect(true_scn, StartPose(st.angle, tuple(st.grasp), tuple(g)))
+    R = rot(state.obj.angle)
+    v1 = np.asarray(state.obj.p_world_obj) + R @ np.array(true_scn["object"]["vertices"][1])
+    wall = sc.surface("wall")
+    gap = float(np.asarray(wall.normal) @ (v1 - np.asarray(wall.point)))
+    assert abs(gap) < 1e-4  # MuJoCo resolves a penetration either way ...
+    if shifted:  # ... but only the seated peg starts at the planned angle and grasp
+        assert abs(math.degrees(state.obj.angle) - 40.0) < 0.01
+        assert math.dist(state.obj.grasp, st.grasp) < 2e-5
+    else:  # the plan's pose puts the longer peg 1.5 mm into the wall: pushed out, it turns
+        # by about 1 deg and moves about 1 mm in the hand before the plan starts (measured)
+        assert abs(math.degrees(state.obj.angle) - 40.0) > 0.5
+        assert math.dist(state.obj.grasp, st.grasp) > 5e-4
+
+
 def test_non_convex_objects_and_unknown_friction_names_are_rejected():
     sc = s1()
     sc["object"]["vertices"] = [[0, 0], [0.2, 0], [0.1, 0.02], [0.2, 0.08], [0, 0.08]]

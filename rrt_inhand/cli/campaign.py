@@ -55,7 +55,6 @@ def run(args) -> int:
         CampaignConfig,
         check_out_dir,
         run_campaign,
-        unsimulated_dims,
     )
     from rrt_inhand.formats.plan import load_plan
 
@@ -70,10 +69,6 @@ def run(args) -> int:
     where = (args.scheduler or f"LocalCluster of {cfg.workers} workers") if engine == "dask" \
         else "this process"
     print(f"campaign: {args.plan}, {cfg.draws} draws on {where}", file=sys.stderr, flush=True)
-    fixed = unsimulated_dims(plan["scenario"])
-    if fixed:
-        print(f"campaign: note: {', '.join(fixed)} drawn but kept nominal in the simulator (it "
-              "starts the object at the planned pose; see docs/campaigns.md)", file=sys.stderr)
     summary = run_campaign(plan, args.out, cfg, progress=progress("campaign"))
     counts = ", ".join(f"{k} {v}" for k, v in summary["counts"].items()) or "none"
     rate, kept = summary["success_rate"], summary["mode_kept_rate"]

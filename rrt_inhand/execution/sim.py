@@ -28,7 +28,10 @@ Putting the object where the planner's estimate is wrong (:class:`SimOptions`): 
 (object frame, m) places the object at the planned start pose against the environment but
 holds it at the true grasp, so the physical gripper is offset from where the robot believes it
 is by ``R(angle) (true_grasp - grasp)``; ``true_com`` (object frame, m), ``true_mass`` (kg) and
-``true_friction`` ({surface or corner name or "grasp": mu}) replace the scenario's values.
+``true_friction`` ({surface or corner name or "grasp": mu}) replace the scenario's values;
+``object_shift`` (world, m) starts the object that far from the planned pose, the palm with it
+(a true polygon other than the plan's, re-seated on its start contacts: the campaign's vertex
+draws).
 The robot-frame offset (that one plus the pre-load travel) is applied to every setpoint, so the
 plan is executed as the deltas it describes.
 """
@@ -100,6 +103,7 @@ class SimOptions:
     true_com: tuple[float, float] | None = None
     true_mass: float | None = None
     true_friction: Mapping[str, float] = field(default_factory=dict)
+    object_shift: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("depth", "timestep", "pad_radius", "impratio", "preload_slip", "palm_mass",
@@ -111,10 +115,12 @@ class SimOptions:
             raise ValueError(f"SimOptions.settle_time must be >= 0, got {self.settle_time!r}")
         if self.preload_force is not None and self.preload_force < 0:
             raise ValueError(f"SimOptions.preload_force must be >= 0, got {self.preload_force}")
-        for name in ("true_grasp", "true_com"):
+        for name in ("true_grasp", "true_com", "object_shift"):
             v = getattr(self, name)
             if v is not None:
                 x, y = (float(c) for c in v)
+                if not (math.isfinite(x) and math.isfinite(y)):
+                    raise ValueError(f"SimOptions.{name} must be finite, got {v!r}")
                 object.__setattr__(self, name, (x, y))
         for k, mu in self.true_friction.items():
             if not (isinstance(mu, int | float) and mu >= 0):
@@ -196,6 +202,8 @@ def build_mjcf(scenario: Mapping | Scenario, start: StartPose,
     grasp_true = np.asarray(opt.true_grasp if opt.true_grasp is not None else start.grasp)
     R = rot(start.angle)
     p_obj = np.asarray(start.gripper_world) - R @ grasp_plan
+    if opt.object_shift is not None:
+        p_obj = p_obj + np.asarray(opt.object_shift)
     p_palm = p_obj + R @ grasp_true
     half_d = 0.5 * opt.depth
     izz = _polygon_inertia(verts, mass, com)

@@ -58,7 +58,6 @@ __all__ = [
     "mode_kept",
     "run_draw",
     "sim_parameters",
-    "unsimulated_dims",
 ]
 
 ENGINES = ("local", "dask")
@@ -74,8 +73,7 @@ ROW_DOC = {
     "seed": "first 32-bit word of the draw's SeedSequence state (a fingerprint: the draw "
             "itself is SeedSequence(campaign seed, spawn_key=(draw,)))",
     "z.<key>[<i>]": "box coordinate in [-1, 1] of each uncertain parameter component",
-    "true.<key>[<i>]": "the simulated (true) value of that component (SI: m, kg, N, -); "
-                       "nominal for the dimensions of unsimulated_dims",
+    "true.<key>[<i>]": "the simulated (true) value of that component (SI: m, kg, N, -)",
     "outcome": "the executor's outcome (success, mode_broken, fault, ...; 'error' if the draw "
                "raised something else)",
     "reason": "the executor's reason (one line)",
@@ -165,20 +163,15 @@ def draw_specs(n_dims: int, draws: int, seed: int) -> list[DrawSpec]:
     return [draw_spec(n_dims, i, seed) for i in range(draws)]
 
 
-def unsimulated_dims(scenario: Mapping) -> list[str]:
-    """Box dimensions the campaign draws but the simulator keeps nominal: object vertices.
-    The simulator starts the object at the plan's start pose; a different polygon would need
-    that pose re-solved against the start mode's contacts (a shorter S2 peg starts 1.5 mm off
-    the wall), which it does not do, so the draw would test the placement, not the plan."""
-    return [n for n in dim_names(scenario) if n.startswith("object.vertices.")]
-
-
-def sim_parameters(scenario: Mapping, start_grasp, z) -> tuple[dict, dict, dict]:
+def sim_parameters(scenario: Mapping, start: Mapping, z) -> tuple[dict, dict, dict]:
     """The true parameters at box coordinates ``z`` of the plan's scenario dict:
     (SimOptions keyword arguments, the true scenario dict for the simulator, the true value of
-    every box component by :func:`dim_names`). Grasp offsets are added to ``start_grasp`` (the
-    plan's start grasp estimate, object frame, m); grip-force uncertainty changes the scenario
-    handed to the simulator; vertex uncertainty is not simulated (:func:`unsimulated_dims`)."""
+    every box component by :func:`dim_names`). ``start`` is the plan's start (``angle`` rad,
+    ``grasp`` and ``gripper_world`` m): grasp offsets are added to its grasp estimate (object
+    frame); grip-force and object-vertex uncertainty change the scenario handed to the
+    simulator, and a moved vertex re-seats the object on the start mode's contacts
+    (:func:`_object_shift`, SimOptions ``object_shift``)."""
+    start_grasp = start["grasp"]
     scn = scenario_from_dict(scenario)
     dims = uncertainty_dims(scn)
     pb = param_batch(scn, np.asarray(z, dtype=float).reshape(1, len(dims)))
@@ -205,15 +198,35 @@ def sim_parameters(scenario: Mapping, start_grasp, z) -> tuple[dict, dict, dict]
         elif d.key == "grasp.force":
             true_scn["grasp"]["force"] = max(scn.grasp.force + dz, 1e-9)
             values[names[j]] = true_scn["grasp"]["force"]
-        elif d.key.startswith("object.vertices."):  # drawn, not simulated: unsimulated_dims
+        elif d.key.startswith("object.vertices."):
             v = int(d.key.split(".")[2])
-            values[names[j]] = float(scn.object.vertices_array[v, d.index])
+            true_scn["object"]["vertices"][v][d.index] = float(pb.verts[0, v, d.index])
+            values[names[j]] = true_scn["object"]["vertices"][v][d.index]
         elif d.key.startswith(("surfaces.", "corners.")):
             values[names[j]] = friction[d.key.split(".")[1]]
         else:  # pragma: no cover - param_batch knows no other keys either
             raise UsageError(f"uncertainty.{d.key}: the campaign cannot simulate this parameter")
     options["true_friction"] = friction
+    if true_scn["object"]["vertices"] != scenario["object"]["vertices"]:
+        options["object_shift"] = _object_shift(scn, scenario_from_dict(true_scn), start)
     return options, true_scn, values
+
+
+def _object_shift(scn, true_scn, start: Mapping) -> tuple[float, float]:
+    """World shift (m) of the object's start origin when its polygon is ``true_scn``'s instead
+    of the plan's: both origins solved against the start mode's contacts at the start angle,
+    from the plan's origin (the gripper minus the rotated grasp estimate) as the guess for what
+    the contacts leave free. The palm moves with the object (it holds it at the true grasp),
+    so the gripper's offset from the robot's belief grows by the same shift."""
+    from contact_modes.geometry import rot
+    from contact_modes.kinematics import solve_origin
+
+    a = float(start["angle"])
+    o_plan = np.asarray(start["gripper_world"], dtype=float) - rot(a) @ np.asarray(
+        start["grasp"], dtype=float)
+    guess = (float(o_plan[0]), float(o_plan[1]))
+    d = solve_origin(true_scn, a, scn.mode, guess) - solve_origin(scn, a, scn.mode, guess)
+    return float(d[0]), float(d[1])
 
 
 def _opt(v, scale: float = 1.0):
@@ -268,7 +281,7 @@ def run_draw(plan: Mapping, draw: Mapping, robot: str = "sim") -> dict:
     spec = DrawSpec(int(draw["index"]), str(draw["kind"]), tuple(draw["z"]), int(draw["seed"]))
     scenario = plan["scenario"]
     names = dim_names(scenario)
-    options, true_scn, values = sim_parameters(scenario, plan["start"]["grasp"], spec.z)
+    options, true_scn, values = sim_parameters(scenario, plan["start"], spec.z)
     if robot != "sim":
         raise UsageError(f"robot must be 'sim', got {robot!r}")
     driver = open_driver("sim", **options)
@@ -524,7 +537,6 @@ def _finish(out: Path, plan: dict, cfg: CampaignConfig, names: list[str], rows: 
         "counts": dict(sorted(counts.items())),
         "vertex_draws": sum(1 for r in rows if r["kind"] == "vertex"),
         "box": dict(zip(names, half_widths, strict=True)),
-        "not_simulated": unsimulated_dims(plan["scenario"]),
         "wall_time_s": wall, "draws_per_s": len(rows) / wall if wall > 0 else None,
         "startup_s": info.get("startup_s", 0.0),
         "plan_robust": bool(plan.get("robust")), "scenario": plan["scenario"].get("name"),
