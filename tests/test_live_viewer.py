@@ -204,3 +204,32 @@ def test_live_page_draws_the_static_page_and_its_marker_moves(live, scene, tmp_p
         centres.append(c)
     # S2 turns 40 -> 85 deg: later on the clock, further right on the angle axis
     assert centres[1] > centres[0] + 8
+
+
+@pytest.mark.chromium
+@needs_chromium
+def test_showing_another_scene_replaces_the_first(scene, s1, tmp_path):
+    """``show`` twice on one server (an S2 scene, then S1's): the server holds exactly the
+    second scene's nodes and page data, and a browser connecting afterwards draws the second
+    scene's static page, with nothing of the first left over."""
+    from rrt_inhand import GreedyPlanner, PlanningProblem
+
+    other = build_scene(plan=GreedyPlanner().solve(PlanningProblem(s1)), style=STYLE)
+    with MeshcatViewer(timeout=60.0) as v:
+        v.show(scene)
+        v.show(other)
+        blobs = re.findall(r'base64,([A-Za-z0-9+/=]+)"', v.scene_html())
+        held = [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+        assert {c["path"] for c in held if c["type"] == "set_object"} == \
+            {p for t, p, _ in other.commands if t == "set_object"}
+        assert held[-1]["path"] == PAGE_NODE and held[-1]["value"] == page_data(other)
+        assert sum(c["type"] == "set_animation" for c in held) == 1
+        img = _chromium(f"{v.web_url}?t=1", tmp_path / "live.png", dump=False)
+    page = write_static_html(other, tmp_path / "static.html", at_time=1.0)
+    static = _chromium(page.as_uri(), tmp_path / "static.png", dump=False)
+    first = _chromium(write_static_html(scene, tmp_path / "first.html", at_time=1.0).as_uri(),
+                      tmp_path / "first.png", dump=False)
+    differ = np.abs(img - static).sum(axis=2) > 30
+    assert differ.mean() < 1e-3, differ.mean()
+    # and the two scenes do look different (S1 pivots a lying peg, S2 an upright one)
+    assert (np.abs(img - first).sum(axis=2) > 30).mean() > 0.02
