@@ -212,8 +212,8 @@ def test_hardened_default_plan_slip_ratio_and_least_margin(certified_greedy, nam
         ratio = plan.total_slip() / greedy.total_slip()
         least = math.degrees(plan.least_margin())
         assert plan.total_slip() == pytest.approx(same.total_slip(), rel=1e-9)
-        assert [s_.gripper_delta for s_ in plan.steps] == pytest.approx(
-            [s_.gripper_delta for s_ in same.steps], abs=1e-12)
+        np.testing.assert_allclose([s_.gripper_delta for s_ in plan.steps],
+                                   [s_.gripper_delta for s_ in same.steps], rtol=0, atol=1e-12)
         # and it slips at most 0.7 % more than the certified greedy reference (margin 0)
         assert plan.total_slip() <= 1.007 * ref.total_slip()
         if name == "s1-single-pivot":
