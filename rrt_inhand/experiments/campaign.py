@@ -41,6 +41,8 @@ import numpy as np
 
 from contact_modes.cones import param_batch, uncertainty_dims
 from contact_modes.errors import ContactModesError
+from contact_modes.geometry import rot
+from contact_modes.kinematics import solve_origin
 from rrt_inhand.errors import RobotError, RrtInhandError, UsageError
 from rrt_inhand.formats.files import atomic_write
 from rrt_inhand.formats.scenario import scenario_from_dict
@@ -218,9 +220,6 @@ def _object_shift(scn, true_scn, start: Mapping) -> tuple[float, float]:
     from the plan's origin (the gripper minus the rotated grasp estimate) as the guess for what
     the contacts leave free. The palm moves with the object (it holds it at the true grasp),
     so the gripper's offset from the robot's belief grows by the same shift."""
-    from contact_modes.geometry import rot
-    from contact_modes.kinematics import solve_origin
-
     a = float(start["angle"])
     o_plan = np.asarray(start["gripper_world"], dtype=float) - rot(a) @ np.asarray(
         start["grasp"], dtype=float)
