@@ -221,6 +221,22 @@ def test_bad_lockstep_is_exit_2():
     assert "--lockstep-ms must be a number in [0, 100], got '-1'" in r.stderr
 
 
+@needs_franky
+def test_lockstep_is_never_lost_silently():
+    """franky-sim keeps the client's UDP socket under a private name: if a version moves it,
+    franka-sim refuses to run with lockstep instead of quietly running without it."""
+    from types import SimpleNamespace
+
+    from rrt_inhand.errors import UsageError
+    from rrt_inhand.execution.franka_sim import _UDP_SOCKET, FrankaSimServer
+
+    assert _UDP_SOCKET == "_FrankaServer__udp_socket"  # the franky-sim tests below use it
+    stub = SimpleNamespace(lockstep=3e-3, running=False, server=SimpleNamespace(
+        robot_servers=[SimpleNamespace()]))
+    with pytest.raises(UsageError, match="--lockstep-ms 0"):
+        FrankaSimServer.run(stub)
+
+
 def test_out_of_limit_trajectory_refused_without_a_robot(s1_plan):
     """prepare() refuses before connect: no robot at that address is needed at all."""
     from rrt_inhand.errors import RobotError
@@ -329,9 +345,10 @@ def test_s1_robust_plan_on_franky_sim(franka_sim, s1_plan, tmp_path):
     (c,) = rep["contacts"]
     assert c["label"].startswith("vertex 0") and c["max_slip"] < 1e-3
     assert rep["max_gap"] < 5e-4
-    # lockstep: no missed control cycles, so the motion keeps the plan's timing on the robot
-    # clock (within franky's 10 ms settle at the end and the first cycles)
-    assert rep["robot_motion_time"] == pytest.approx(rep["trajectory_duration"], abs=0.1)
+    # lockstep: (almost) no missed control cycles, so the motion keeps the plan's timing on the
+    # robot clock. Measured with the 10 ms lockstep on a loaded host: 3.99-4.05 s for the
+    # 3.94 s trajectory (franky settles 10 ms at the end); without lockstep it stalled.
+    assert rep["trajectory_duration"] <= rep["robot_motion_time"] <= 1.1 * rep["trajectory_duration"]
     assert sim.stop() == 0
     assert any("stopped after" in s for s in sim.out.rest(timeout=10))
 

@@ -48,9 +48,9 @@ def register(sub) -> None:
     s.add_argument("--plan", help="take the start pose from this plan (default: the "
                    "scenario's task start, which is where its plans start)")
     s.add_argument("--render", action="store_true", help="open MuJoCo's viewer")
-    s.add_argument("--lockstep-ms", type=_lockstep, default=3.0, metavar="MS",
+    s.add_argument("--lockstep-ms", type=_lockstep, default=10.0, metavar="MS",
                    help="during a motion, wait up to MS ms (wall) for the client's command "
-                        "before each tick (default 3; 0 = never, as a real robot)")
+                        "before each tick (default 10; 0 = never, as a real robot)")
     s.add_argument("--check", action="store_true",
                    help="no server: check the task frame kinematically (IK reach, arm vs "
                         "environment, hand body vs object) at the start, or along --plan; "

@@ -18,7 +18,7 @@ real FR3) and adds, placed in the robot base frame by the task frame (:mod:`.tas
 
 The loop steps at 1 kHz against deadlines (franky-sim's own loop sleeps 1 ms after each tick and
 runs at 0.74-0.89 real time here). The timestep (1 ms) and gravity are franky-sim's. During a
-motion each tick first waits up to ``lockstep`` s (default 3 ms, 0 = never) for the client's
+motion each tick first waits up to ``lockstep`` s (default 10 ms, 0 = never) for the client's
 command: a simulator slower than real time (0.25 real time on a loaded 2-core host) otherwise
 steps before the answer arrives, the client sees gaps in the robot clock, and franky's
 extrapolation and re-timing make its waypoint motion reverse and stall.
@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rrt_inhand.errors import RobotError, ScenarioError
+from rrt_inhand.errors import RobotError, ScenarioError, UsageError
 from rrt_inhand.execution.driver import StartPose
 from rrt_inhand.execution.franka import OBS_PORT, TaskFrame
 from rrt_inhand.execution.inputs import as_scenario, rot
@@ -48,7 +48,8 @@ from rrt_inhand.execution.sim import _nearest_face, _polygon_inertia, object_con
 
 __all__ = ["FR3Kinematics", "FrankaSimOptions", "FrankaSimServer", "serve", "start_pose_from_scenario"]
 
-LOCKSTEP = 3e-3  # s (wall) the loop waits for the client's command during a motion
+LOCKSTEP = 1e-2  # s (wall) the loop waits for the client's command during a motion
+_UDP_SOCKET = "_FrankaServer__udp_socket"  # franky-sim 1.0.4 keeps the client socket private
 _TCP_IN_HAND = 0.1034  # m, TCP along the hand z axis (franky-sim / Franka Hand)
 _PAD_FACE_Y = 0.0015  # m, finger-frame y of the stock pad's inner face
 _PAD_Z = 0.045  # m, finger-frame z of the TCP (finger body at 0.0584 in the hand)
@@ -439,7 +440,7 @@ class FrankaSimServer:
         clock, extrapolates (franky re-times its current waypoint each time; measured here,
         that makes the commanded motion reverse and stall). A real FR3 does not wait, but it
         keeps 1 kHz."""
-        sock = getattr(rs, "_FrankaServer__udp_socket", None)  # franky-sim keeps it private
+        sock = getattr(rs, _UDP_SOCKET)
         if sock is not None:
             r, _, _ = select.select([sock], [], [], self.lockstep)
             if not r:
@@ -454,6 +455,12 @@ class FrankaSimServer:
         end = None if duration is None else t0 + duration
         srv = self.server
         rs = srv.robot_servers[0]
+        if self.lockstep > 0 and not hasattr(rs, _UDP_SOCKET):
+            # never lose lockstep silently: without it a slow host stalls franky's motions
+            raise UsageError("franka-sim: this franky-sim version keeps its UDP socket "
+                             f"elsewhere than {_UDP_SOCKET}, so lockstep cannot work; run "
+                             "with --lockstep-ms 0 (and expect stalls when slower than real "
+                             "time)")
         while self.running:
             if self.lockstep > 0 and rs.current_motion_id:
                 self._await_command(rs)
