@@ -432,7 +432,78 @@ def psi_W(M, cp, sp, ik, flag):
         wx = d_meet(wx, d_mul(sv, ux))
         wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy)))
         wm = d_meet(wm, d_add(M[S_G + 2], d_mul(sv, um)))
-    return wx, wy, wm
+    return _implicit_rows(M, ux, uy, um, sv, wx, wy, wm, ik)
+
+
+def _meet_row(d, i, lo, hi):
+    """Intersect row i of dual d with [lo, hi] (both enclose the same quantity)."""
+    if lo > d[i, 0]:
+        d[i, 0] = lo
+    if hi < d[i, 1]:
+        d[i, 1] = hi
+    if d[i, 0] > d[i, 1]:  # rounding only
+        m = 0.5 * (d[i, 0] + d[i, 1])
+        d[i, 0] = m
+        d[i, 1] = m
+
+
+def _implicit_rows(M, ux, uy, um, sv, wx, wy, wm, ik):
+    """Second enclosure of the derivative rows of the arc point W = G + s u, from the implicit
+    function theorem on W^T D W = 1, D = diag(1, 1, 1 / kappa^2) / F^2 (docs/robust-cones.md,
+    section 3): s_i = -(W^T D q_i + IF_i / (2 IF)) / W^T D u with q_i = G_i + s u_i, since
+    W^T D_i W = IF_i / IF on the surface; and W_m,i = (q_m,i (W.u)_xy - u_m P_i) / (W^T D u) / IF,
+    where the two 1 / kappa^2 terms cancel exactly. Met with the rows of the direct forms."""
+    n = wx.shape[0]
+    if not M[S_IF][0, 0] > 0.0:
+        return wx, wy, wm
+    alo, ahi = _imul(wx[0, 0], wx[0, 1], ux[0, 0], ux[0, 1])
+    blo, bhi = _imul(wy[0, 0], wy[0, 1], uy[0, 0], uy[0, 1])
+    wulo = alo + blo  # (W . u)_xy
+    wuhi = ahi + bhi
+    kwlo = ik * wm[0, 0]  # ik > 0
+    kwhi = ik * wm[0, 1]
+    clo, chi = _imul(kwlo, kwhi, um[0, 0], um[0, 1])
+    dlo = wulo + clo  # W^T D u / IF
+    dhi = wuhi + chi
+    if not (dlo > 0.0 or dhi < 0.0):
+        return wx, wy, wm
+    idlo = min(1.0 / dlo, 1.0 / dhi)
+    idhi = max(1.0 / dlo, 1.0 / dhi)
+    f2lo, f2hi = _isq(M[S_IF][0, 0], M[S_IF][0, 1])
+    hlo = 0.5 / f2hi  # 1 / (2 IF^2)
+    hhi = 0.5 / f2lo
+    ox = wx.copy()
+    oy = wy.copy()
+    om = wm.copy()
+    for i in range(1, n - 1):
+        alo, ahi = _imul(sv[0, 0], sv[0, 1], ux[i, 0], ux[i, 1])
+        qxlo = M[S_G][i, 0] + alo
+        qxhi = M[S_G][i, 1] + ahi
+        alo, ahi = _imul(sv[0, 0], sv[0, 1], uy[i, 0], uy[i, 1])
+        qylo = M[S_G + 1][i, 0] + alo
+        qyhi = M[S_G + 1][i, 1] + ahi
+        alo, ahi = _imul(sv[0, 0], sv[0, 1], um[i, 0], um[i, 1])
+        qmlo = M[S_G + 2][i, 0] + alo
+        qmhi = M[S_G + 2][i, 1] + ahi
+        alo, ahi = _imul(wx[0, 0], wx[0, 1], qxlo, qxhi)
+        blo, bhi = _imul(wy[0, 0], wy[0, 1], qylo, qyhi)
+        clo, chi = _imul(M[S_IF][i, 0], M[S_IF][i, 1], hlo, hhi)
+        plo = (alo + blo) + clo
+        phi_ = (ahi + bhi) + chi
+        alo, ahi = _imul(kwlo, kwhi, qmlo, qmhi)
+        slo, shi = _imul(plo + alo, phi_ + ahi, idlo, idhi)
+        slo, shi = -shi, -slo  # s_i
+        alo, ahi = _imul(slo, shi, ux[0, 0], ux[0, 1])
+        _meet_row(ox, i, qxlo + alo, qxhi + ahi)
+        alo, ahi = _imul(slo, shi, uy[0, 0], uy[0, 1])
+        _meet_row(oy, i, qylo + alo, qyhi + ahi)
+        alo, ahi = _imul(slo, shi, um[0, 0], um[0, 1])
+        _meet_row(om, i, qmlo + alo, qmhi + ahi)
+        alo, ahi = _imul(qmlo, qmhi, wulo, wuhi)
+        blo, bhi = _imul(um[0, 0], um[0, 1], plo, phi_)
+        clo, chi = _imul(alo - bhi, ahi - blo, idlo, idhi)
+        _meet_row(om, i, clo, chi)
+    return _tighten(ox), _tighten(oy), _tighten(om)
 
 
 def psi_point(M, cp, sp, omega, ik, flag):
@@ -716,6 +787,57 @@ def _cand_dir(M, kd, ps, kw, br, omega, ik, flag):
     return dx, dy
 
 
+def _turn_rows(A, k, M, wx, wy, dx, dy, sign):
+    """Meet the derivative rows of A = sign * angle of d = k e - W_xy with a second enclosure,
+    d(angle)/du_i = cross(d, d_i) / |d|^2, expanded as k^2 cross(e, e_i) - k (cross(e, W_i) +
+    cross(W, e_i)) - k_i cross(W, e) + cross(W, W_i): the k k_i cross(e, e) term cancels
+    exactly, so the fast turn of the direction with k near W_m = 0 keeps its certified sign
+    (docs/robust-cones.md, section 3)."""
+    n = A.shape[0]
+    x2lo, x2hi = _isq(dx[0, 0], dx[0, 1])
+    y2lo, y2hi = _isq(dy[0, 0], dy[0, 1])
+    d2lo = x2lo + y2lo
+    if not d2lo > 0.0:
+        return A
+    d2hi = x2hi + y2hi
+    ilo = 1.0 / d2hi
+    ihi = 1.0 / d2lo
+    ex = M[S_E]
+    ey = M[S_E + 1]
+    k2lo, k2hi = _isq(k[0, 0], k[0, 1])
+    plo, phi_ = _imul(wx[0, 0], wx[0, 1], ey[0, 0], ey[0, 1])
+    qlo, qhi = _imul(wy[0, 0], wy[0, 1], ex[0, 0], ex[0, 1])
+    cwlo = plo - qhi  # cross(W, e)
+    cwhi = phi_ - qlo
+    out = A.copy()
+    for i in range(1, n - 1):
+        plo, phi_ = _imul(ex[0, 0], ex[0, 1], ey[i, 0], ey[i, 1])
+        qlo, qhi = _imul(ey[0, 0], ey[0, 1], ex[i, 0], ex[i, 1])
+        t1lo, t1hi = _imul(k2lo, k2hi, plo - qhi, phi_ - qlo)
+        plo, phi_ = _imul(ex[0, 0], ex[0, 1], wy[i, 0], wy[i, 1])
+        qlo, qhi = _imul(ey[0, 0], ey[0, 1], wx[i, 0], wx[i, 1])
+        rlo, rhi = _imul(wx[0, 0], wx[0, 1], ey[i, 0], ey[i, 1])
+        slo, shi = _imul(wy[0, 0], wy[0, 1], ex[i, 0], ex[i, 1])
+        t2lo, t2hi = _imul(k[0, 0], k[0, 1], (plo - qhi) + (rlo - shi), (phi_ - qlo) + (rhi - slo))
+        t3lo, t3hi = _imul(k[i, 0], k[i, 1], cwlo, cwhi)
+        plo, phi_ = _imul(wx[0, 0], wx[0, 1], wy[i, 0], wy[i, 1])
+        qlo, qhi = _imul(wy[0, 0], wy[0, 1], wx[i, 0], wx[i, 1])
+        nlo = ((t1lo - t2hi) - t3hi) + (plo - qhi)
+        nhi = ((t1hi - t2lo) - t3lo) + (phi_ - qlo)
+        glo, ghi = _imul(nlo, nhi, ilo, ihi)
+        if sign < 0.0:
+            glo, ghi = -ghi, -glo
+        if glo > out[i, 0]:
+            out[i, 0] = glo
+        if ghi < out[i, 1]:
+            out[i, 1] = ghi
+        if out[i, 0] > out[i, 1]:  # rounding only: both enclose the same derivative
+            m = 0.5 * (out[i, 0] + out[i, 1])
+            out[i, 0] = m
+            out[i, 1] = m
+    return _tighten(out)
+
+
 def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached):
     """sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
     centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
@@ -816,10 +938,10 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
     if f1[0] != 0 and f2[0] != 0:
         return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
     if f1[0] != 0:
-        return B, 0, -1
+        return _turn_rows(B, k, M, wx, wy, dx, dy, sign), 0, -1
     if f2[0] != 0:
-        return A, 0, -1
-    return d_meet(A, B), 0, -1
+        return _turn_rows(A, k, M, wx, wy, dx, dy, sign), 0, -1
+    return _turn_rows(d_meet(A, B), k, M, wx, wy, dx, dy, sign), 0, -1
 
 
 def _angle_rect(dx, dy, e_a, sign, flag):
@@ -1377,10 +1499,10 @@ def _maybe_jit():
 
     install(globals(), ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc",
                  "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
-                 "_contact", "_cross_m", "model", "_gravity_c", "psi_W", "psi_point", "psi_vform",
+                 "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows", "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "point_candidate", "point_cone", "_cand_dir",
-                 "_angle_rect", "_angle_any", "_angle_at", "cand_angle", "_centre_branch", "_topology",
+                 "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle", "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)
 
 

@@ -613,6 +613,82 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
 }
 
 /* Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m. */
+/* Intersect row i of dual d with [lo, hi] (sound.py _meet_row). */
+static inline void _meet_row(dual *d, int i, double lo, double hi)
+{
+    if (lo > d->v[i][0])
+        d->v[i][0] = lo;
+    if (hi < d->v[i][1])
+        d->v[i][1] = hi;
+    if (d->v[i][0] > d->v[i][1]) { /* rounding only */
+        double m = 0.5 * (d->v[i][0] + d->v[i][1]);
+        d->v[i][0] = m;
+        d->v[i][1] = m;
+    }
+}
+
+/* Derivative rows of the arc point from the implicit function theorem, met in place
+ * (sound.py _implicit_rows). */
+static void _implicit_rows(const dual *M, const dual *ux, const dual *uy, const dual *um,
+                           const dual *sv, dual *wx, dual *wy, dual *wm, double ik, int n)
+{
+    if (!(M[S_IF].v[0][0] > 0.0))
+        return;
+    double alo, ahi, blo, bhi, clo, chi, slo, shi;
+    _imul(wx->v[0][0], wx->v[0][1], ux->v[0][0], ux->v[0][1], &alo, &ahi);
+    _imul(wy->v[0][0], wy->v[0][1], uy->v[0][0], uy->v[0][1], &blo, &bhi);
+    double wulo = alo + blo;
+    double wuhi = ahi + bhi;
+    double kwlo = ik * wm->v[0][0];
+    double kwhi = ik * wm->v[0][1];
+    _imul(kwlo, kwhi, um->v[0][0], um->v[0][1], &clo, &chi);
+    double dlo = wulo + clo;
+    double dhi = wuhi + chi;
+    if (!(dlo > 0.0 || dhi < 0.0))
+        return;
+    double idlo = PYMIN(1.0 / dlo, 1.0 / dhi);
+    double idhi = PYMAX(1.0 / dlo, 1.0 / dhi);
+    double f2lo, f2hi;
+    _isq(M[S_IF].v[0][0], M[S_IF].v[0][1], &f2lo, &f2hi);
+    double hlo = 0.5 / f2hi;
+    double hhi = 0.5 / f2lo;
+    /* the value rows (row 0) are read only, the rows i >= 1 met, so in place is the copy */
+    for (int i = 1; i < n - 1; i++) {
+        _imul(sv->v[0][0], sv->v[0][1], ux->v[i][0], ux->v[i][1], &alo, &ahi);
+        double qxlo = M[S_G].v[i][0] + alo;
+        double qxhi = M[S_G].v[i][1] + ahi;
+        _imul(sv->v[0][0], sv->v[0][1], uy->v[i][0], uy->v[i][1], &alo, &ahi);
+        double qylo = M[S_G + 1].v[i][0] + alo;
+        double qyhi = M[S_G + 1].v[i][1] + ahi;
+        _imul(sv->v[0][0], sv->v[0][1], um->v[i][0], um->v[i][1], &alo, &ahi);
+        double qmlo = M[S_G + 2].v[i][0] + alo;
+        double qmhi = M[S_G + 2].v[i][1] + ahi;
+        _imul(wx->v[0][0], wx->v[0][1], qxlo, qxhi, &alo, &ahi);
+        _imul(wy->v[0][0], wy->v[0][1], qylo, qyhi, &blo, &bhi);
+        _imul(M[S_IF].v[i][0], M[S_IF].v[i][1], hlo, hhi, &clo, &chi);
+        double plo = (alo + blo) + clo;
+        double phi_ = (ahi + bhi) + chi;
+        _imul(kwlo, kwhi, qmlo, qmhi, &alo, &ahi);
+        _imul(plo + alo, phi_ + ahi, idlo, idhi, &slo, &shi);
+        double tmp = slo;
+        slo = -shi;
+        shi = -tmp;
+        _imul(slo, shi, ux->v[0][0], ux->v[0][1], &alo, &ahi);
+        _meet_row(wx, i, qxlo + alo, qxhi + ahi);
+        _imul(slo, shi, uy->v[0][0], uy->v[0][1], &alo, &ahi);
+        _meet_row(wy, i, qylo + alo, qyhi + ahi);
+        _imul(slo, shi, um->v[0][0], um->v[0][1], &alo, &ahi);
+        _meet_row(wm, i, qmlo + alo, qmhi + ahi);
+        _imul(qmlo, qmhi, wulo, wuhi, &alo, &ahi);
+        _imul(um->v[0][0], um->v[0][1], plo, phi_, &blo, &bhi);
+        _imul(alo - bhi, ahi - blo, idlo, idhi, &clo, &chi);
+        _meet_row(wm, i, clo, chi);
+    }
+    _tighten(wx, n);
+    _tighten(wy, n);
+    _tighten(wm, n);
+}
+
 static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *flag,
                   dual *restrict wx, dual *restrict wy, dual *restrict wm)
 {
@@ -713,6 +789,7 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
         d_add(&M[S_G + 2], &t1, n, &t1);
         d_meet(wm, &t1, n, wm);
     }
+    _implicit_rows(M, &ux, &uy, &um, &sv, wx, wy, wm, ik, n);
 }
 
 /* Arc point at fixed psi: d' = tau1 d (x, y) and the admissibility g = omega W_m
@@ -1226,6 +1303,65 @@ static void _angle_at(const dual *dx, const dual *dy, double e_a, double sign, i
  * valid, and only over the part of the sub-box where the arc point is admissible (it straddles
  * W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint).
  * The enclosure goes to out; *mode and *hint are the Python tuple's second and third items. */
+/* Meet the derivative rows of A = sign * angle of d = k e - W_xy with cross(d, d_i) / |d|^2,
+ * expanded so that the k k_i cross(e, e) term cancels exactly (sound.py _turn_rows). */
+static void _turn_rows(const dual *A, const dual *k, const dual *M, const dual *wx,
+                       const dual *wy, const dual *dx, const dual *dy, double sign, int n,
+                       dual *out)
+{
+    double x2lo, x2hi, y2lo, y2hi;
+    _isq(dx->v[0][0], dx->v[0][1], &x2lo, &x2hi);
+    _isq(dy->v[0][0], dy->v[0][1], &y2lo, &y2hi);
+    double d2lo = x2lo + y2lo;
+    d_copy(A, n, out);
+    if (!(d2lo > 0.0))
+        return;
+    double d2hi = x2hi + y2hi;
+    double ilo = 1.0 / d2hi;
+    double ihi = 1.0 / d2lo;
+    const dual *ex = &M[S_E];
+    const dual *ey = &M[S_E + 1];
+    double k2lo, k2hi, plo, phi_, qlo, qhi, rlo, rhi, slo, shi;
+    _isq(k->v[0][0], k->v[0][1], &k2lo, &k2hi);
+    _imul(wx->v[0][0], wx->v[0][1], ey->v[0][0], ey->v[0][1], &plo, &phi_);
+    _imul(wy->v[0][0], wy->v[0][1], ex->v[0][0], ex->v[0][1], &qlo, &qhi);
+    double cwlo = plo - qhi; /* cross(W, e) */
+    double cwhi = phi_ - qlo;
+    for (int i = 1; i < n - 1; i++) {
+        double t1lo, t1hi, t2lo, t2hi, t3lo, t3hi, glo, ghi;
+        _imul(ex->v[0][0], ex->v[0][1], ey->v[i][0], ey->v[i][1], &plo, &phi_);
+        _imul(ey->v[0][0], ey->v[0][1], ex->v[i][0], ex->v[i][1], &qlo, &qhi);
+        _imul(k2lo, k2hi, plo - qhi, phi_ - qlo, &t1lo, &t1hi);
+        _imul(ex->v[0][0], ex->v[0][1], wy->v[i][0], wy->v[i][1], &plo, &phi_);
+        _imul(ey->v[0][0], ey->v[0][1], wx->v[i][0], wx->v[i][1], &qlo, &qhi);
+        _imul(wx->v[0][0], wx->v[0][1], ey->v[i][0], ey->v[i][1], &rlo, &rhi);
+        _imul(wy->v[0][0], wy->v[0][1], ex->v[i][0], ex->v[i][1], &slo, &shi);
+        _imul(k->v[0][0], k->v[0][1], (plo - qhi) + (rlo - shi), (phi_ - qlo) + (rhi - slo),
+              &t2lo, &t2hi);
+        _imul(k->v[i][0], k->v[i][1], cwlo, cwhi, &t3lo, &t3hi);
+        _imul(wx->v[0][0], wx->v[0][1], wy->v[i][0], wy->v[i][1], &plo, &phi_);
+        _imul(wy->v[0][0], wy->v[0][1], wx->v[i][0], wx->v[i][1], &qlo, &qhi);
+        double nlo = ((t1lo - t2hi) - t3hi) + (plo - qhi);
+        double nhi = ((t1hi - t2lo) - t3lo) + (phi_ - qlo);
+        _imul(nlo, nhi, ilo, ihi, &glo, &ghi);
+        if (sign < 0.0) {
+            double tmp = glo;
+            glo = -ghi;
+            ghi = -tmp;
+        }
+        if (glo > out->v[i][0])
+            out->v[i][0] = glo;
+        if (ghi < out->v[i][1])
+            out->v[i][1] = ghi;
+        if (out->v[i][0] > out->v[i][1]) { /* rounding only */
+            double m = 0.5 * (out->v[i][0] + out->v[i][1]);
+            out->v[i][0] = m;
+            out->v[i][1] = m;
+        }
+    }
+    _tighten(out, n);
+}
+
 static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
                        double ik, double e_a, double sign, int n, int *flag, const dual *WC,
                        const dual *RC, const dual *LC, int cached, dual *restrict out, int *mode,
@@ -1396,15 +1532,15 @@ static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, 
         return;
     }
     if (f1 != 0) {
-        d_copy(&B, n, out);
+        _turn_rows(&B, &k, M, wx, wy, &dx, &dy, sign, n, out);
         return;
     }
     if (f2 != 0) {
-        d_copy(&A, n, out);
+        _turn_rows(&A, &k, M, wx, wy, &dx, &dy, sign, n, out);
         return;
     }
-    d_meet(&A, &B, n, out);
-    (void)t2;
+    d_meet(&A, &B, n, &t2);
+    _turn_rows(&t2, &k, M, wx, wy, &dx, &dy, sign, n, out);
 }
 
 /* Branch (+-1) of the W_m = 0 line's intersection that lies on the arc at the centre. */
