@@ -1499,10 +1499,12 @@ def _maybe_jit():
 
     install(globals(), ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc",
                  "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
-                 "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows", "psi_W", "psi_point", "psi_vform",
+                 "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows",
+                 "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "point_candidate", "point_cone", "_cand_dir",
-                 "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle", "_centre_branch", "_topology",
+                 "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
+                 "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)
 
 
