@@ -55,17 +55,29 @@ def live(scene):
 
 def _chromium(url: str, out: Path, *, dump: bool) -> str | np.ndarray:
     """Headless Chromium on ``url`` in an 800 x 600 window: the DOM after the virtual-time
-    budget (``dump``) or the screenshot's pixels."""
+    budget (``dump``) or the screenshot's pixels.
+
+    A DOM dump waits for the page's own ready marker: virtual time does not wait for the
+    websocket, so on a loaded host the budget can run out before meshcat's server has sent the
+    scene (seen once in a full run beside two busy processes). Then it is asked again with a
+    doubled budget, at most three times."""
     from PIL import Image
 
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-gpu",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", f"--user-data-dir={out.parent / ('profile-' + out.stem)}",
-           f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=4000"]
-    cmd += ["--dump-dom"] if dump else [f"--screenshot={out}"]
-    res = subprocess.run(cmd + [url], capture_output=True, timeout=180, check=False)
+    for attempt, budget in enumerate((4000, 8000, 16000)):
+        cmd = [CHROMIUM, "--headless", "--no-sandbox", "--enable-unsafe-swiftshader",
+               "--disable-gpu", "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync",
+               f"--user-data-dir={out.parent / ('profile-' + out.stem + str(attempt))}",
+               f"--window-size={SIZE[0]},{SIZE[1]}", f"--virtual-time-budget={budget}"]
+        cmd += ["--dump-dom"] if dump else [f"--screenshot={out}"]
+        res = subprocess.run(cmd + [url], capture_output=True, timeout=180, check=False)
+        if not dump:
+            break
+        dom = res.stdout.decode("utf-8", "replace")
+        if re.search(r'data-rrt-ready-ms="\d+"', dom):
+            break
     if dump:
-        return res.stdout.decode("utf-8", "replace")
+        return dom
     assert out.exists(), res.stderr.decode(errors="replace")[-2000:]
     img = np.asarray(Image.open(out).convert("RGB")).astype(int)
     assert img.shape == (SIZE[1], SIZE[0], 3)
