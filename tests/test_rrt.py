@@ -237,7 +237,7 @@ def test_s2_target_is_out_of_reach_of_certified_plans(certified_greedy):
     keep every direction inside it: the least-slip such plan (the greedy plan hardened with
     zero margin; a single step pulled 0.1 / 0.5 / 2 deg further in costs 1.3 / 6.6 / 22 um
     more in total, measured at every 4th step) slips 1.1510x the robust greedy plan, and at its
-    last step (84 deg, grasp 0.59 mm further down than the greedy plan's) the sound cone is
+    last step (84 deg, grasp 0.60 mm further down than the greedy plan's) the sound cone is
     0.320 deg wide, so no direction there has 0.2 deg margin."""
     problem, greedy, ref = certified_greedy["s2-two-point"]
     assert ref.total_slip() / greedy.total_slip() == pytest.approx(1.1510, abs=5e-4)
