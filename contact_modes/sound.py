@@ -827,14 +827,7 @@ def _turn_rows(A, k, M, wx, wy, dx, dy, sign):
         glo, ghi = _imul(nlo, nhi, ilo, ihi)
         if sign < 0.0:
             glo, ghi = -ghi, -glo
-        if glo > out[i, 0]:
-            out[i, 0] = glo
-        if ghi < out[i, 1]:
-            out[i, 1] = ghi
-        if out[i, 0] > out[i, 1]:  # rounding only: both enclose the same derivative
-            m = 0.5 * (out[i, 0] + out[i, 1])
-            out[i, 0] = m
-            out[i, 1] = m
+        _meet_row(out, i, glo, ghi)
     return _tighten(out)
 
 

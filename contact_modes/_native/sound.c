@@ -612,7 +612,6 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
     _gravity_c(M, ik, n, &M[S_CC]);
 }
 
-/* Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m. */
 /* Intersect row i of dual d with [lo, hi] (sound.py _meet_row). */
 static inline void _meet_row(dual *d, int i, double lo, double hi)
 {
@@ -689,6 +688,7 @@ static void _implicit_rows(const dual *M, const dual *ux, const dual *uy, const 
     _tighten(wm, n);
 }
 
+/* Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m. */
 static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *flag,
                   dual *restrict wx, dual *restrict wy, dual *restrict wm)
 {
@@ -1349,15 +1349,7 @@ static void _turn_rows(const dual *A, const dual *k, const dual *M, const dual *
             glo = -ghi;
             ghi = -tmp;
         }
-        if (glo > out->v[i][0])
-            out->v[i][0] = glo;
-        if (ghi < out->v[i][1])
-            out->v[i][1] = ghi;
-        if (out->v[i][0] > out->v[i][1]) { /* rounding only */
-            double m = 0.5 * (out->v[i][0] + out->v[i][1]);
-            out->v[i][0] = m;
-            out->v[i][1] = m;
-        }
+        _meet_row(out, i, glo, ghi);
     }
     _tighten(out, n);
 }
