@@ -1103,14 +1103,14 @@ def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC):
 
 def line_search(side, ref, L, fv, nsamp, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
                 slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim):
-    """A better lower bound of max f: sample the box edges through the three worst vertices
-    (the failures of the vertex rule are interior extremes along one parameter, MECHANICS 7).
-    Only improves pruning; soundness does not depend on it."""
+    """A better lower bound of max f: sample the box edges through the worst vertex (the
+    failures of the vertex rule are interior extremes along one parameter, MECHANICS 7), at
+    ``nsamp - 1`` interior points each. Only improves pruning; soundness does not depend on it."""
     sign = 1.0 if side == 0 else -1.0
     order = np.argsort(-fv)
     pc = np.empty(8)
     z = np.empty(ndim)
-    for r in range(min(3, fv.shape[0])):
+    for r in range(min(1, fv.shape[0])):
         iv = order[r]
         for j in range(ndim):
             for k in range(ndim):
@@ -1384,8 +1384,11 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             L = sign * ef
                     if not good or ub < -1e299:
                         ub = 1e300
-        if boxes == 1 and ub > L + tol and fv.shape[0] > 0:
-            L = line_search(side, ref, L, fv, 8, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+        if boxes == 1 and not reduce and ub > L + tol and fv.shape[0] > 0:
+            # the first box neither prunes nor reduces: a better incumbent (measured: the same
+            # sub-boxes as 3 vertices x 7 points, 85.0 against 83.6 per query on S2, at a
+            # fraction of the point evaluations; docs/robust-cones.md section 6)
+            L = line_search(side, ref, L, fv, 3, phi, gx, gy, omega, kind, ctype, cidx, eidx,
                             along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
                             ndim)
         if ub <= L + tol:

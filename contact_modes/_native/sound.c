@@ -1768,9 +1768,10 @@ static void _argsort(const double *A, int64_t n, int64_t *R)
     }
 }
 
-/* A better lower bound of max f: sample the box edges through the three worst vertices (the
- * failures of the vertex rule are interior extremes along one parameter, MECHANICS 7). Only
- * improves pruning; soundness does not depend on it. fv (nfv) the vertex values. */
+/* A better lower bound of max f: sample the box edges through the worst vertex (the failures
+ * of the vertex rule are interior extremes along one parameter, MECHANICS 7), at nsamp - 1
+ * interior points each. Only improves pruning; soundness does not depend on it. fv (nfv) the
+ * vertex values. */
 static double line_search(int side, double ref, double L, const double *fv, int64_t nfv,
                           int nsamp, double phi, double gx, double gy, const k_mode *md,
                           const k_sound *sp)
@@ -1784,7 +1785,7 @@ static double line_search(int side, double ref, double L, const double *fv, int6
     _argsort(negfv, nfv, order);
     double pc[8] = {0.0};
     double z[MAX_UNCERTAIN_DIMS];
-    int64_t nr = nfv < 3 ? nfv : 3;
+    int64_t nr = nfv < 1 ? nfv : 1;
     for (int64_t r = 0; r < nr; r++) {
         int64_t iv = order[r];
         for (int64_t j = 0; j < ndim; j++) {
@@ -2110,8 +2111,9 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                 }
             }
         }
-        if (boxes == 1 && ub > L + tol && nfv > 0)
-            L = line_search(side, ref, L, fv, nfv, 8, phi, gx, gy, md, sp);
+        /* the first box neither prunes nor reduces: a better incumbent (sound.py) */
+        if (boxes == 1 && !reduce && ub > L + tol && nfv > 0)
+            L = line_search(side, ref, L, fv, nfv, 3, phi, gx, gy, md, sp);
         if (ub <= L + tol) {
             if (ub > U)
                 U = ub;
