@@ -415,10 +415,11 @@ def psi_W(M, cp, sp, ik, flag):
     if flag[0] != 0 or not (um[0, 0] > 0.0 or um[0, 1] < 0.0):
         return wx, wy, wm
     # Conditioning: the limit surface is flat in the moment (tau3 << tau1), so W_m is nearly
-    # pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. Two rounds of
-    # the equivalent forms, each a valid enclosure of the same function, met (intersected).
+    # pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. One round of
+    # the equivalent forms, each a valid enclosure of the same function, met (intersected); a
+    # second round gave 1.5 % fewer sub-boxes on S1 for 8 % more instructions (S1 and S2).
     kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik))
-    for _ in range(2):
+    for _ in range(1):
         f2 = np.zeros(1, dtype=np.int64)
         ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0)
         if wm[0, 0] > 0.0 or wm[0, 1] < 0.0:
@@ -1204,12 +1205,23 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
             w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
             kw = 1 if abs(w1m) >= abs(w2m) else 2
-            topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC,
-                                                        LC)
+            # A face carrying its box's candidate bounds that candidate, not f: the cover and
+            # its topology certificate were settled on the box (docs/robust-cones.md, monotone
+            # reduction), so only the W_m = 0 point, whose branch the certificate fixes, needs
+            # it again (measured: 13 % (S1) and 21 % (S2) of the instructions, same sub-boxes)
+            topo_ok = True
+            g0p = False
+            g1p = False
+            g0n = False
+            g1n = False
+            br = 0
             # which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points
             cmask = 0
-            if kind != K.KIND_SLIDE1:
-                cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
+            if pk < 0 or pk == C_ROOT:
+                topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC,
+                                                            LC)
+                if kind != K.KIND_SLIDE1:
+                    cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
             if topo_ok and flag[0] == 0:
                 # candidate set J covering every point of the sub-box
                 nj = 0

@@ -741,14 +741,14 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
     if (*flag != 0 || !(um.v[0][0] > 0.0 || um.v[0][1] < 0.0))
         return;
     /* Conditioning: the limit surface is flat in the moment (tau3 << tau1), so W_m is nearly
-     * pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. Two rounds of
+     * pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. One round of
      * the equivalent forms, each a valid enclosure of the same function, met (intersected). */
     dual kf, ratio, r, s2;
     /* kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik)) */
     d_sqrt(it1, n, flag, &t1);
     d_recip(&t1, n, flag, &t2);
     d_scale(&t2, sqrt(1.0 / ik), n, &kf);
-    for (int round = 0; round < 2; round++) {
+    for (int round = 0; round < 1; round++) {
         int f2 = 0;
         /* ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0) */
         d_sq(wx, n, &t1);
@@ -1901,13 +1901,18 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             double w1m = 0.5 * (M[S_W1 + 2].v[0][0] + M[S_W1 + 2].v[0][1]);
             double w2m = 0.5 * (M[S_W2 + 2].v[0][0] + M[S_W2 + 2].v[0][1]);
             int kw = fabs(w1m) >= fabs(w2m) ? 1 : 2;
-            int g0p, g1p, g0n, g1n, br;
-            int topo_ok = _topology(M, kind, omega, ik, kw, n, &flag, WC, RC, LC, &g0p, &g1p,
-                                    &g0n, &g1n, &br);
+            /* a face carrying its box's candidate bounds that candidate, not f: only the
+             * W_m = 0 point, whose branch the certificate fixes, needs it again (sound.py) */
+            int g0p = 0, g1p = 0, g0n = 0, g1n = 0, br = 0;
+            int topo_ok = 1;
             /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
             int cmask = 0;
-            if (kind != K_KIND_SLIDE1)
-                cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
+            if (pk < 0 || pk == C_ROOT) {
+                topo_ok = _topology(M, kind, omega, ik, kw, n, &flag, WC, RC, LC, &g0p, &g1p,
+                                    &g0n, &g1n, &br);
+                if (kind != K_KIND_SLIDE1)
+                    cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
+            }
             if (topo_ok && flag == 0) {
                 /* candidate set J covering every point of the sub-box */
                 int nj = 0;
