@@ -256,9 +256,9 @@ def test_s2_target_is_out_of_reach_of_certified_plans(certified_greedy):
     assert bare.total_slip() / greedy.total_slip() == pytest.approx(1.1437, abs=5e-4)
     b_last = bare.steps[-1]
     assert math.degrees(b_last.cone[1] - b_last.cone[0]) == pytest.approx(0.3277, abs=5e-4)
-    # on S1 the same reference stays within the target: 1.0668x
+    # on S1 the same reference stays within the target: 1.0667x
     _, g1, ref1 = certified_greedy["s1-single-pivot"]
-    assert ref1.total_slip() / g1.total_slip() == pytest.approx(1.0668, abs=5e-4)
+    assert ref1.total_slip() / g1.total_slip() == pytest.approx(1.0667, abs=5e-4)
 
 
 def test_margin_zero_reaches_the_certified_greedy_slip(certified_greedy):
