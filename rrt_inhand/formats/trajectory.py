@@ -224,7 +224,9 @@ def time_parameterise(
 
     Returns a :class:`Trajectory` with ``|v| <= max_speed``, ``|v[k+1] - v[k]| <= max_accel /
     rate_hz``, ``|p[k+1] - p[k]| <= max_speed / rate_hz``, starting and ending at rest at the
-    first and last waypoint. See the module docstring for the profile.
+    first and last waypoint. Waypoints closer than 1e-12 m to the previous distinct one are
+    that point (a repeated waypoint), so the end lies within 1e-12 m of the last waypoint. See
+    the module docstring for the profile.
     """
     wp = _check_inputs(waypoints, rate_hz, max_speed, max_accel, corner_share)
     dt = 1.0 / rate_hz
