@@ -21,9 +21,11 @@ def _check(tr, wp, vmax, amax, rate):
     assert np.all(np.linalg.norm(tr.v, axis=1) <= vmax * (1 + 1e-9))
     assert np.all(np.linalg.norm(np.diff(tr.v, axis=0), axis=1) <= amax * dt * (1 + 1e-9))
     assert np.all(np.linalg.norm(np.diff(tr.p, axis=0), axis=1) <= vmax * dt * (1 + 1e-9))
-    # the first waypoint exactly; the last one within the merge distance of repeated waypoints
-    # (1e-12 m: hypothesis found a 1e-14 m last segment, which is the previous point)
-    assert np.allclose(tr.p[0], wp[0], atol=1e-15) and np.allclose(tr.p[-1], wp[-1], atol=1e-12)
+    assert np.allclose(tr.p[0], wp[0], atol=1e-15)
+    if len(tr) > 1:
+        assert np.allclose(tr.p[-1], wp[-1], atol=1e-15)
+    else:  # all one point (repeated waypoints merge within 1e-12 m, chained at most twice)
+        assert np.max(np.linalg.norm(wp - wp[0], axis=1)) <= 2e-12
     assert np.all(tr.v[0] == 0) and np.all(tr.v[-1] == 0)
     # The sampled path passes through every waypoint at its time (chord error < amax dt^2).
     for w, tw in zip(wp, tr.waypoint_times, strict=True):

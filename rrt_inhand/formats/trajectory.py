@@ -137,12 +137,24 @@ def _check_inputs(waypoints, rate_hz: float, max_speed: float, max_accel: float,
 
 
 def _distinct_vertices(wp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Path vertices without zero-length segments, and the vertex of each waypoint."""
+    """Path vertices without zero-length segments, and the vertex of each waypoint.
+
+    The first vertex is the first waypoint and the last vertex the last waypoint, exactly:
+    waypoints within ``_ZERO_LENGTH`` of the end are merged into it, not into the vertex
+    before them."""
+    n = wp.shape[0]
     keep = [0]
-    for i in range(1, wp.shape[0]):
+    vert_of_wp = np.zeros(n, dtype=int)
+    for i in range(1, n):
         if np.linalg.norm(wp[i] - wp[keep[-1]]) > _ZERO_LENGTH:
             keep.append(i)
-    vert_of_wp = np.searchsorted(np.asarray(keep), np.arange(wp.shape[0]), side="right") - 1
+        vert_of_wp[i] = len(keep) - 1
+    # the tail: drop vertices the last waypoint is within _ZERO_LENGTH of, then end on it
+    while len(keep) > 1 and np.linalg.norm(wp[n - 1] - wp[keep[-2]]) <= _ZERO_LENGTH:
+        keep.pop()
+    if len(keep) > 1:
+        keep[-1] = n - 1
+    np.minimum(vert_of_wp, len(keep) - 1, out=vert_of_wp)
     return wp[keep], vert_of_wp
 
 
@@ -224,9 +236,9 @@ def time_parameterise(
 
     Returns a :class:`Trajectory` with ``|v| <= max_speed``, ``|v[k+1] - v[k]| <= max_accel /
     rate_hz``, ``|p[k+1] - p[k]| <= max_speed / rate_hz``, starting and ending at rest at the
-    first and last waypoint. Waypoints closer than 1e-12 m to the previous distinct one are
-    that point (a repeated waypoint), so the end lies within 1e-12 m of the last waypoint. See
-    the module docstring for the profile.
+    first and last waypoint (exactly). Waypoints closer than 1e-12 m to the previous distinct
+    one are that point (a repeated waypoint); when all of them lie within 1e-12 m of the first,
+    the trajectory is the one sample at rest there. See the module docstring for the profile.
     """
     wp = _check_inputs(waypoints, rate_hz, max_speed, max_accel, corner_share)
     dt = 1.0 / rate_hz
