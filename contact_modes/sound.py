@@ -419,16 +419,14 @@ def psi_W(M, cp, sp, ik, flag):
     # the equivalent forms, each a valid enclosure of the same function, met (intersected); a
     # second round gave 1.5 % fewer sub-boxes on S1 for 8 % more instructions (S1 and S2).
     kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik))
-    for _ in range(1):
-        f2 = np.zeros(1, dtype=np.int64)
-        ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0)
-        if wm[0, 0] > 0.0 or wm[0, 1] < 0.0:
-            r = d_mul(kf, d_sqrt(ratio, f2))
-            if f2[0] == 0:
-                wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0))
-        s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2)
-        if f2[0] != 0:
-            break
+    f2 = np.zeros(1, dtype=np.int64)
+    ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0)
+    if wm[0, 0] > 0.0 or wm[0, 1] < 0.0:
+        r = d_mul(kf, d_sqrt(ratio, f2))
+        if f2[0] == 0:
+            wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0))
+    s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2)
+    if f2[0] == 0:
         sv = d_meet(sv, s2)
         wx = d_meet(wx, d_mul(sv, ux))
         wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy)))
@@ -1397,9 +1395,10 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     if not good or ub < -1e299:
                         ub = 1e300
         if boxes == 1 and not reduce and ub > L + tol and fv.shape[0] > 0:
-            # the first box neither prunes nor reduces: a better incumbent (measured: the same
-            # sub-boxes as 3 vertices x 7 points, 85.0 against 83.6 per query on S2, at a
-            # fraction of the point evaluations; docs/robust-cones.md section 6)
+            # the first box neither prunes nor reduces: a better incumbent (measured against
+            # 3 vertices x 7 points whenever the first box did not prune: the same sub-boxes on
+            # S1, 85.0 against 83.6 per query on S2, for a fraction of the point evaluations;
+            # docs/robust-cones.md section 6)
             L = line_search(side, ref, L, fv, 3, phi, gx, gy, omega, kind, ctype, cidx, eidx,
                             along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
                             ndim)

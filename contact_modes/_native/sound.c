@@ -748,34 +748,32 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
     d_sqrt(it1, n, flag, &t1);
     d_recip(&t1, n, flag, &t2);
     d_scale(&t2, sqrt(1.0 / ik), n, &kf);
-    for (int round = 0; round < 1; round++) {
-        int f2 = 0;
-        /* ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0) */
-        d_sq(wx, n, &t1);
-        d_sq(wy, n, &t2);
-        d_add(&t1, &t2, n, &t1);
-        d_mul(&t1, it1, n, &t2);
-        d_scale(&t2, -1.0, n, &t2);
-        d_addc(&t2, 1.0, n, &ratio);
-        if (wm->v[0][0] > 0.0 || wm->v[0][1] < 0.0) {
-            /* r = d_mul(kf, d_sqrt(ratio, f2)) */
-            d_sqrt(&ratio, n, &f2, &t1);
-            d_mul(&kf, &t1, n, &r);
-            if (f2 == 0) {
-                /* wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0)) */
-                if (wm->v[0][0] > 0.0) {
-                    d_meet(wm, &r, n, wm);
-                } else {
-                    d_scale(&r, -1.0, n, &t1);
-                    d_meet(wm, &t1, n, wm);
-                }
+    int f2 = 0;
+    /* ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0) */
+    d_sq(wx, n, &t1);
+    d_sq(wy, n, &t2);
+    d_add(&t1, &t2, n, &t1);
+    d_mul(&t1, it1, n, &t2);
+    d_scale(&t2, -1.0, n, &t2);
+    d_addc(&t2, 1.0, n, &ratio);
+    if (wm->v[0][0] > 0.0 || wm->v[0][1] < 0.0) {
+        /* r = d_mul(kf, d_sqrt(ratio, f2)) */
+        d_sqrt(&ratio, n, &f2, &t1);
+        d_mul(&kf, &t1, n, &r);
+        if (f2 == 0) {
+            /* wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0)) */
+            if (wm->v[0][0] > 0.0) {
+                d_meet(wm, &r, n, wm);
+            } else {
+                d_scale(&r, -1.0, n, &t1);
+                d_meet(wm, &t1, n, wm);
             }
         }
-        /* s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2) */
-        d_sub(wm, &M[S_G + 2], n, &t1);
-        d_div(&t1, &um, n, &f2, &s2);
-        if (f2 != 0)
-            break;
+    }
+    /* s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2) */
+    d_sub(wm, &M[S_G + 2], n, &t1);
+    d_div(&t1, &um, n, &f2, &s2);
+    if (f2 == 0) {
         d_meet(&sv, &s2, n, &sv);
         /* wx = d_meet(wx, d_mul(sv, ux)) */
         d_mul(&sv, &ux, n, &t1);
