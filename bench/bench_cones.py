@@ -1,12 +1,13 @@
 """Benchmark: time per motion cone (nominal, robust with 16 and 32 vertices) and edge error
 against a brute-force reference (dense sampling of the WS-LS arc plus bounded refinement).
 
-Run: ``python bench/bench_cones.py [--repeat N] [--fresh N] [--accuracy]``. Prints tables; no
-assertions. Targets (issue 2): nominal <= 20 us, robust 32-vertex <= 300 us, error <= 0.01 deg.
-Issue 11: the sound robust cone (the default) against the vertex rule per query on FRESH states
-(every query a distinct angle and grasp; nothing is cached per state), and with ``--accuracy``
-its under-width against the true worst case over the box (dense samples plus differential
-evolution) on 1-deg grids of S1 and S2.
+Run: ``python bench/bench_cones.py [--repeat N] [--fresh N] [--accuracy] [--one-pass s1|s2]``.
+Prints tables; no assertions. Targets (issue 2): nominal <= 20 us, robust 32-vertex <= 300 us,
+error <= 0.01 deg. Issue 11: the sound robust cone (the default) against the vertex rule per
+query on FRESH states (every query a distinct angle and grasp; nothing is cached per state),
+and with ``--accuracy`` its under-width against the true worst case over the box (dense
+samples plus differential evolution) on 1-deg grids of S1 and S2. ``--one-pass`` only runs the
+fresh sound queries of one scenario once, for an instruction count under callgrind.
 """
 
 from __future__ import annotations
@@ -108,6 +109,9 @@ def time_us(fn, repeat):
     return min(timeit.repeat(fn, number=n, repeat=5)) / n * 1e6
 
 
+FRESH_SCENARIOS = (("s1-single-pivot", (60.0, 89.0)), ("s2-two-point", (40.0, 85.0)))
+
+
 def fresh_states(scn, lo_deg, hi_deg, n, seed=0):
     """n distinct (angle, grasp) states: angles spread over the range, grasps offset by up to
     2 mm from the scenario's (so no two queries share a state)."""
@@ -130,7 +134,7 @@ def time_fresh(orc, states):
 
 def fresh_table(n):
     rows = []
-    for name, rng_deg in (("s1-single-pivot", (60.0, 89.0)), ("s2-two-point", (40.0, 85.0))):
+    for name, rng_deg in FRESH_SCENARIOS:
         scn = load_scenario(name)
         states = fresh_states(scn, *rng_deg, n)
         v, snd = vertex_oracle(scn), sound_oracle(scn)
@@ -225,7 +229,17 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=2000)
     ap.add_argument("--fresh", type=int, default=300, help="fresh states per scenario (sound)")
     ap.add_argument("--accuracy", action="store_true", help="sound vs true worst case (slow)")
+    ap.add_argument("--one-pass", choices=("s1", "s2"), metavar="{s1,s2}",
+                    help="only one query per fresh state of S1 or S2 (sound), nothing printed: "
+                         "for an instruction count under callgrind (docs/robust-cones.md, 6)")
     args = ap.parse_args(argv)
+    if args.one_pass:
+        name, rng = FRESH_SCENARIOS[0 if args.one_pass == "s1" else 1]
+        scn = load_scenario(name)
+        orc = sound_oracle(scn)
+        for a, g in fresh_states(scn, *rng, args.fresh):
+            orc.cone(a, g)
+        return
     s1 = load_scenario("s1-single-pivot")
     s2 = load_scenario("s2-two-point")
     a1, a2 = math.radians(70), math.radians(60)
