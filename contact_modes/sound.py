@@ -1127,10 +1127,14 @@ def line_search(side, ref, L, fv, nsamp, phi, gx, gy, omega, kind, ctype, cidx, 
 
 
 def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
-               slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim, fv, stats):
+               slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim, fv, stats,
+               rootpc, rootM, rootC, rooti):
     """Certified upper bound of f = lo (side 0) or -hi (side 1) over the box, unwrapped near ref.
 
     Returns (result code, bound). stats (4,) int: boxes, interval evaluations, pruned, budget hit.
+    The root box is the same for both edges: side 0 stores its centre cone, model and topology
+    certificate in rootpc, rootM, rootC (the caches WC, RC, LC) and rooti (rooti[0] = 1: stored),
+    side 1 takes them from there.
     """
     n = ndim + 2
     ik = 1.0 / (kappa * kappa)
@@ -1156,9 +1160,13 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     zf2 = np.empty(ndim)
     gmax = np.empty(ndim)
     mono = np.zeros(ndim, dtype=np.bool_)
-    WC = np.zeros((6, n, 2))
-    RC = np.zeros((4, n, 2))
-    LC = np.zeros((3, n, 2))
+    # a face's pinned dimensions have zero derivative rows throughout: the duals leave them
+    # out (rows of the free dimensions fmap[:nl] only, the pinned ones folded into base0m)
+    nb = base0.shape[0]
+    base0m = base0.copy()
+    bdimm = bdim.copy()
+    fmap = np.zeros(max(ndim, 1), dtype=np.int64)
+    loc = np.zeros(max(ndim, 1), dtype=np.int64)
     while top > 0:
         top -= 1
         zlo = blo[top].copy()
@@ -1175,8 +1183,14 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             return R_UNCERTIFIED, 0.0
         for i in range(ndim):
             zc[i] = 0.5 * (zlo[i] + zhi[i])
-        point_cone(zc, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                   fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+        shared = boxes == 1 and rooti[0] == 1  # side 1's root box: side 0's results
+        if shared:
+            pc[:] = rootpc
+        else:
+            point_cone(zc, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                       fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+            if boxes == 1:
+                rootpc[:] = pc
         ok_split = True
         if pc[6] == K.SPLIT:
             stats[0] += boxes
@@ -1195,31 +1209,88 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 L = fa
             kd = int(pc[2 + 2 * side])
             ps = pc[3 + 2 * side]
-            flag[0] = 0
-            M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                      fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
-            stats[1] += 1
-            # the ray whose moment reaches the W_m = 0 line (the larger at the centre)
-            w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
-            w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
-            kw = 1 if abs(w1m) >= abs(w2m) else 2
-            # A face carrying its box's candidate bounds that candidate, not f: the cover and
-            # its topology certificate were settled on the box (docs/robust-cones.md, monotone
-            # reduction), so only the W_m = 0 point, whose branch the certificate fixes, needs
-            # it again (measured: 13 % (S1) and 21 % (S2) of the instructions, same sub-boxes)
-            topo_ok = True
-            g0p = False
-            g1p = False
-            g0n = False
-            g1n = False
-            br = 0
-            # which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points
-            cmask = 0
-            if pk < 0 or pk == C_ROOT:
-                topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC, RC,
-                                                            LC)
-                if kind != K.KIND_SLIDE1:
-                    cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
+            if shared:
+                M = rootM
+                nl = ndim
+                WC = rootC[0:6].copy()
+                RC = rootC[6:10].copy()
+                LC = rootC[10:13].copy()
+                flag[0] = rooti[1]
+                kw = rooti[2]
+                topo_ok = rooti[3] == 1
+                g0p = rooti[4] == 1
+                g1p = rooti[5] == 1
+                g0n = rooti[6] == 1
+                g1n = rooti[7] == 1
+                br = rooti[8]
+                cmask = rooti[9]
+            else:
+                flag[0] = 0
+                nl = 0
+                for i in range(ndim):
+                    if zhi[i] > zlo[i]:
+                        fmap[nl] = i
+                        loc[i] = nl
+                        nl += 1
+                    else:
+                        loc[i] = -1
+                if nl < ndim:
+                    for k in range(nb):
+                        j = bdim[k]
+                        if j < 0:
+                            continue
+                        if loc[j] >= 0:
+                            base0m[k] = base0[k]
+                            bdimm[k] = loc[j]
+                        else:
+                            base0m[k] = base0[k] + bhw[k] * zlo[j]
+                            bdimm[k] = -1
+                    M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                              fingers, base0m, bdimm, bhw, nv, ns, zlo[fmap[:nl]], zhi[fmap[:nl]],
+                              flag)
+                else:
+                    M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                              fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
+                stats[1] += 1
+                WC = np.zeros((6, nl + 2, 2))
+                RC = np.zeros((4, nl + 2, 2))
+                LC = np.zeros((3, nl + 2, 2))
+                # the ray whose moment reaches the W_m = 0 line (the larger at the centre)
+                w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
+                w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
+                kw = 1 if abs(w1m) >= abs(w2m) else 2
+                # A face carrying its box's candidate bounds that candidate, not f: the cover and
+                # its topology certificate were settled on the box (docs/robust-cones.md, monotone
+                # reduction), so only the W_m = 0 point, whose branch the certificate fixes, needs
+                # it again (measured: 13 % (S1) and 21 % (S2) of the instructions, same sub-boxes)
+                topo_ok = True
+                g0p = False
+                g1p = False
+                g0n = False
+                g1n = False
+                br = 0
+                # which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points
+                cmask = 0
+                if pk < 0 or pk == C_ROOT:
+                    topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC,
+                                                                RC, LC)
+                    if kind != K.KIND_SLIDE1:
+                        cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
+                if boxes == 1:
+                    rootM[:] = M
+                    rootC[0:6] = WC
+                    rootC[6:10] = RC
+                    rootC[10:13] = LC
+                    rooti[0] = 1
+                    rooti[1] = flag[0]
+                    rooti[2] = kw
+                    rooti[3] = 1 if topo_ok else 0
+                    rooti[4] = 1 if g0p else 0
+                    rooti[5] = 1 if g1p else 0
+                    rooti[6] = 1 if g0n else 0
+                    rooti[7] = 1 if g1n else 0
+                    rooti[8] = br
+                    rooti[9] = cmask
             if topo_ok and flag[0] == 0:
                 # candidate set J covering every point of the sub-box
                 nj = 0
@@ -1282,6 +1353,15 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             good = False
                             break
                         stats[1] += 1
+                        if nl < ndim:  # the rows of the pinned dimensions back, as zeros
+                            Af = np.zeros((n, 2))
+                            Af[0] = A[0]
+                            Af[n - 1] = A[nl + 1]
+                            for li in range(nl):
+                                Af[fmap[li] + 1] = A[li + 1]
+                            A = Af
+                            if hint >= 0:
+                                hint = fmap[hint]
                         if amode == 2:
                             if pk >= 0:
                                 good = False  # admissible on the face (it was on its box)
@@ -1378,7 +1458,10 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                                 ubq = min(ubq, two)
                         if ubq > ub:
                             ub = ubq
-                        # the exact edge at the face point improves the lower bound
+                        # the exact edge at the face point improves the lower bound; with one
+                        # candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L
+                        if nj == 1 and not vf > L:
+                            continue
                         point_cone(zf, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
                                    slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
                                    pc)
@@ -1484,14 +1567,18 @@ def sound_batch(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snorm
         fv1[i] = -hu
         L0 = max(L0, lu)
         L1 = max(L1, -hu)
+    rootpc = np.zeros(8)
+    rootM = np.zeros((NSLOT, ndim + 2, 2))
+    rootC = np.zeros((13, ndim + 2, 2))
+    rooti = np.zeros(10, dtype=np.int64)
     code, u0 = edge_bound(0, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx,
                           along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
-                          ndim, fv0, stats)
+                          ndim, fv0, stats, rootpc, rootM, rootC, rooti)
     if code != R_OK:
         return math.nan, math.nan, int(u0) if code == R_EMPTY else K.OK, code
     code, u1 = edge_bound(1, ref, L1, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx,
                           along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
-                          ndim, fv1, stats)
+                          ndim, fv1, stats, rootpc, rootM, rootC, rooti)
     if code != R_OK:
         return math.nan, math.nan, int(u1) if code == R_EMPTY else K.OK, code
     # never wider than the vertex intersection (which the bounds already imply, up to rounding)

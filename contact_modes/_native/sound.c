@@ -1807,10 +1807,19 @@ static double line_search(int side, double ref, double L, const double *fv, int6
 /* Certified upper bound of f = lo (side 0) or -hi (side 1) over the box, unwrapped near ref.
  * Returns the result code, *bound the bound (or the status as a float, as sound.py). stats (4):
  * boxes, interval evaluations, pruned, budget hit. blo, bhi: the box stack, (budget + 2, ndim). */
+/* The root box is the same for both edges: side 0 stores its centre cone, model and topology
+ * certificate here (valid = 1), side 1 takes them (sound.py: rootpc, rootM, rootC, rooti). */
+typedef struct {
+    int valid, flag, kw, topo_ok, g0p, g1p, g0n, g1n, br, cmask;
+    double pc[8];
+    dual M[NSLOT_ALL];
+    dual WC[6], RC[4], LC[3];
+} root_cache;
+
 static int edge_bound(int side, double ref, double L0, double phi, double gx, double gy,
                       const k_mode *md, const k_sound *sp, const double *fv, int64_t nfv,
                       int64_t *stats, double *blo, double *bhi, int64_t *pin_k, double *pin_p,
-                      double *bound)
+                      root_cache *root, double *bound)
 {
     int64_t ndim = sp->ndim;
     int64_t budget = sp->budget;
@@ -1850,7 +1859,19 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     for (int q = 0; q < 3; q++)
         d_const(0.0, n, &LC[q]);
     dual M[NSLOT_ALL];
-    dual A;
+    dual A, Aout;
+    /* a face's pinned dimensions have zero derivative rows throughout: the duals leave them
+     * out (rows of the free dimensions fmap[:nl] only, the pinned ones folded into base0m) */
+    int64_t nb = sp->nb;
+    double base0m[NB_MAX];
+    int64_t bdimm[NB_MAX];
+    memcpy(base0m, sp->base0, sizeof(double) * (size_t)nb);
+    memcpy(bdimm, sp->bdim, sizeof(int64_t) * (size_t)nb);
+    k_sound spm = *sp;
+    spm.base0 = base0m;
+    spm.bdim = bdimm;
+    int64_t fmap[MAX_UNCERTAIN_DIMS], loc[MAX_UNCERTAIN_DIMS];
+    double zlom[MAX_UNCERTAIN_DIMS], zhim[MAX_UNCERTAIN_DIMS];
     while (top > 0) {
         top -= 1;
         memcpy(zlo, blo + top * ndim, sizeof(double) * ndim);
@@ -1869,7 +1890,14 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         }
         for (int64_t i = 0; i < ndim; i++)
             zc[i] = 0.5 * (zlo[i] + zhi[i]);
-        point_cone(zc, phi, gx, gy, md, sp, pc);
+        int shared = boxes == 1 && root->valid == 1;  /* side 1's root box: side 0's results */
+        if (shared) {
+            memcpy(pc, root->pc, sizeof(pc));
+        } else {
+            point_cone(zc, phi, gx, gy, md, sp, pc);
+            if (boxes == 1)
+                memcpy(root->pc, pc, sizeof(pc));
+        }
         int ok_split = 1;
         if (pc[6] == K_SPLIT) {
             stats[0] += boxes;
@@ -1892,25 +1920,91 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                 L = fa;
             int64_t kd = (int64_t)pc[2 + 2 * side];
             double ps = pc[3 + 2 * side];
-            flag = 0;
-            model(phi, gx, gy, md, sp, zlo, zhi, &flag, M);
-            stats[1] += 1;
-            /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
-            double w1m = 0.5 * (M[S_W1 + 2].v[0][0] + M[S_W1 + 2].v[0][1]);
-            double w2m = 0.5 * (M[S_W2 + 2].v[0][0] + M[S_W2 + 2].v[0][1]);
-            int kw = fabs(w1m) >= fabs(w2m) ? 1 : 2;
-            /* a face carrying its box's candidate bounds that candidate, not f: only the
-             * W_m = 0 point, whose branch the certificate fixes, needs it again (sound.py) */
-            int g0p = 0, g1p = 0, g0n = 0, g1n = 0, br = 0;
-            int topo_ok = 1;
-            /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
-            int cmask = 0;
-            if (pk < 0 || pk == C_ROOT) {
-                topo_ok = _topology(M, kind, omega, ik, kw, n, &flag, WC, RC, LC, &g0p, &g1p,
-                                    &g0n, &g1n, &br);
-                if (kind != K_KIND_SLIDE1)
-                    cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
+            int nl, kw, g0p, g1p, g0n, g1n, br, topo_ok, cmask;
+            if (shared) {
+                memcpy(M, root->M, sizeof(M));
+                nl = (int)ndim;
+                memcpy(WC, root->WC, sizeof(WC));
+                memcpy(RC, root->RC, sizeof(RC));
+                memcpy(LC, root->LC, sizeof(LC));
+                flag = root->flag;
+                kw = root->kw;
+                topo_ok = root->topo_ok;
+                g0p = root->g0p;
+                g1p = root->g1p;
+                g0n = root->g0n;
+                g1n = root->g1n;
+                br = root->br;
+                cmask = root->cmask;
+            } else {
+                flag = 0;
+                nl = 0;
+                for (int64_t i = 0; i < ndim; i++) {
+                    if (zhi[i] > zlo[i]) {
+                        fmap[nl] = i;
+                        loc[i] = nl;
+                        nl += 1;
+                    } else {
+                        loc[i] = -1;
+                    }
+                }
+                if (nl < ndim) {
+                    for (int64_t k = 0; k < nb; k++) {
+                        int64_t j = sp->bdim[k];
+                        if (j < 0)
+                            continue;
+                        if (loc[j] >= 0) {
+                            base0m[k] = sp->base0[k];
+                            bdimm[k] = loc[j];
+                        } else {
+                            base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
+                            bdimm[k] = -1;
+                        }
+                    }
+                    for (int li = 0; li < nl; li++) {
+                        zlom[li] = zlo[fmap[li]];
+                        zhim[li] = zhi[fmap[li]];
+                    }
+                    spm.ndim = nl;
+                    model(phi, gx, gy, md, &spm, zlom, zhim, &flag, M);
+                } else {
+                    model(phi, gx, gy, md, sp, zlo, zhi, &flag, M);
+                }
+                stats[1] += 1;
+                /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
+                double w1m = 0.5 * (M[S_W1 + 2].v[0][0] + M[S_W1 + 2].v[0][1]);
+                double w2m = 0.5 * (M[S_W2 + 2].v[0][0] + M[S_W2 + 2].v[0][1]);
+                kw = fabs(w1m) >= fabs(w2m) ? 1 : 2;
+                /* a face carrying its box's candidate bounds that candidate, not f: only the
+                 * W_m = 0 point, whose branch the certificate fixes, needs it again (sound.py) */
+                g0p = 0, g1p = 0, g0n = 0, g1n = 0, br = 0;
+                topo_ok = 1;
+                /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
+                cmask = 0;
+                if (pk < 0 || pk == C_ROOT) {
+                    topo_ok = _topology(M, kind, omega, ik, kw, nl + 2, &flag, WC, RC, LC, &g0p,
+                                        &g1p, &g0n, &g1n, &br);
+                    if (kind != K_KIND_SLIDE1)
+                        cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
+                }
+                if (boxes == 1) {
+                    memcpy(root->M, M, sizeof(M));
+                    memcpy(root->WC, WC, sizeof(WC));
+                    memcpy(root->RC, RC, sizeof(RC));
+                    memcpy(root->LC, LC, sizeof(LC));
+                    root->valid = 1;
+                    root->flag = flag;
+                    root->kw = kw;
+                    root->topo_ok = topo_ok;
+                    root->g0p = g0p;
+                    root->g1p = g1p;
+                    root->g0n = g0n;
+                    root->g1n = g1n;
+                    root->br = br;
+                    root->cmask = cmask;
+                }
             }
+            int nm = nl + 2;  /* rows of the model's duals */
             if (topo_ok && flag == 0) {
                 /* candidate set J covering every point of the sub-box */
                 int nj = 0;
@@ -1959,7 +2053,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     }
                 } else {  /* tangent */
                     dual tdx, tdy, gt;
-                    psi_point(M, cos(ps), sin(ps), omega, ik, n, &flag, &tdx, &tdy, &gt);
+                    psi_point(M, cos(ps), sin(ps), omega, ik, nm, &flag, &tdx, &tdy, &gt);
                     if (flag != 0 || !(gt.v[0][0] > 0.0))
                         good = 0;
                     jk[0] = C_TAN;
@@ -1974,13 +2068,29 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     for (int q = 0; q < nj; q++) {
                         int64_t kq = jk[q];
                         int amode, hint;
-                        cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, n, &flag, WC, RC,
-                                   LC, cmask, &A, &amode, &hint);
+                        cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, nm, &flag, WC, RC,
+                                   LC, cmask, nl < ndim ? &Aout : &A, &amode, &hint);
                         if (flag != 0) {
                             good = 0;
                             break;
                         }
                         stats[1] += 1;
+                        if (nl < ndim) {  /* the rows of the pinned dimensions back, as zeros */
+                            for (int i = 0; i < n; i++) {
+                                A.v[i][0] = 0.0;
+                                A.v[i][1] = 0.0;
+                            }
+                            A.v[0][0] = Aout.v[0][0];
+                            A.v[0][1] = Aout.v[0][1];
+                            A.v[n - 1][0] = Aout.v[nl + 1][0];
+                            A.v[n - 1][1] = Aout.v[nl + 1][1];
+                            for (int li = 0; li < nl; li++) {
+                                A.v[fmap[li] + 1][0] = Aout.v[li + 1][0];
+                                A.v[fmap[li] + 1][1] = Aout.v[li + 1][1];
+                            }
+                            if (hint >= 0)
+                                hint = (int)fmap[hint];
+                        }
                         if (amode == 2) {
                             if (pk >= 0) {
                                 good = 0;  /* admissible on the face (it was on its box) */
@@ -2092,7 +2202,10 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                         }
                         if (ubq > ub)
                             ub = ubq;
-                        /* the exact edge at the face point improves the lower bound */
+                        /* the exact edge at the face point improves the lower bound; with one
+                         * candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L */
+                        if (nj == 1 && !(vf > L))
+                            continue;
                         point_cone(zf, phi, gx, gy, md, sp, pc);
                         if (pc[6] == K_SPLIT) {
                             stats[0] += boxes;
@@ -2243,8 +2356,10 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
     double *pin_p = bhi + rows * ndim;
     int64_t *pin_k = (int64_t *)(pin_p + rows);
     double u0, u1;
+    root_cache root;
+    root.valid = 0;
     int code = edge_bound(0, ref, L0, phi, gx, gy, md, sp, fv0, n, stats, blo, bhi, pin_k, pin_p,
-                          &u0);
+                          &root, &u0);
     if (code != R_OK) {
         free(blo);
         out[0] = NAN;
@@ -2252,7 +2367,8 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
         *st = code == R_EMPTY ? (int64_t)u0 : K_OK;
         return code;
     }
-    code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, pin_k, pin_p, &u1);
+    code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, pin_k, pin_p,
+                      &root, &u1);
     free(blo);
     if (code != R_OK) {
         out[0] = NAN;
