@@ -122,17 +122,23 @@ def fresh_states(scn, lo_deg, hi_deg, n, seed=0):
     return [(float(a), (float(g[0]), float(g[1]))) for a, g in zip(ang, gs, strict=True)]
 
 
-def time_fresh(orc, states):
-    """Per-query times (us) over distinct states, one query each."""
-    out = np.empty(len(states))
-    for i, (a, g) in enumerate(states):
-        t = timeit.default_timer()
-        orc.cone(a, g)
-        out[i] = (timeit.default_timer() - t) * 1e6
+def time_fresh(orcs, states, passes):
+    """Per-query times (us), shape (len(orcs), len(states)): each state's best of ``passes``.
+
+    The oracles take turns on each state, so a change of host speed (up to 1.5x within minutes
+    on a shared machine) hits all of them alike and their ratio stays meaningful."""
+    out = np.full((len(orcs), len(states)), np.inf)
+    clock = timeit.default_timer
+    for _ in range(max(1, passes)):
+        for i, (a, g) in enumerate(states):
+            for k, orc in enumerate(orcs):
+                t = clock()
+                orc.cone(a, g)
+                out[k, i] = min(out[k, i], (clock() - t) * 1e6)
     return out
 
 
-def fresh_table(n):
+def fresh_table(n, passes=5):
     rows = []
     for name, rng_deg in FRESH_SCENARIOS:
         scn = load_scenario(name)
@@ -140,14 +146,16 @@ def fresh_table(n):
         v, snd = vertex_oracle(scn), sound_oracle(scn)
         v.cone(*states[0])
         snd.cone(*states[0])  # JIT warm-up, not timed below
-        tv = time_fresh(v, states)
         b0 = snd.stats.copy()
-        ts = time_fresh(snd, states)
+        for a, g in states:
+            snd.cone(a, g)
         boxes = (snd.stats - b0)[0] / len(states)
+        tv, ts = time_fresh((v, snd), states, passes)
         empty_s = sum(snd.cone(a, g) is None for a, g in states)
         empty_v = sum(v.cone(a, g) is None for a, g in states)
         rows.append((f"{name[:2].upper()} ({len(v)} vertices)", tv, ts, boxes, empty_v, empty_s))
-    print(f"\nsound vs vertex rule, {n} fresh states each (us per query)")
+    print(f"\nsound vs vertex rule, {n} fresh states each (us per query, each state's best of "
+          f"{passes} passes, the two methods in turn)")
     print(f"| {'scenario':<17} | {'vertex mean':>11} | {'sound mean':>10} | {'sound median':>12} "
           f"| {'sound p90':>9} | {'sound max':>9} | {'ratio (mean)':>12} | {'boxes/query':>11} "
           f"| {'empty v/s':>9} |")
@@ -228,6 +236,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2000)
     ap.add_argument("--fresh", type=int, default=300, help="fresh states per scenario (sound)")
+    ap.add_argument("--passes", type=int, default=5,
+                    help="passes over the fresh states; each state's best time is kept")
     ap.add_argument("--accuracy", action="store_true", help="sound vs true worst case (slow)")
     ap.add_argument("--one-pass", choices=("s1", "s2"), metavar="{s1,s2}",
                     help="only one query per fresh state of S1 or S2 (sound), nothing printed: "
@@ -287,7 +297,7 @@ def main(argv=None) -> None:
     for name, t, e in rows:
         es = "-" if math.isnan(e) else f"{e:.2e}"
         print(f"| {name:<34} | {t:>10.1f} | {es:>20} |")
-    fresh_table(args.fresh)
+    fresh_table(args.fresh, args.passes)
     if args.accuracy:
         accuracy_table()
 

@@ -301,3 +301,63 @@ def test_random_scenarios_cover_all_kinds_and_are_mostly_certified(random_outcom
     uncert = [res for *_, res in random_outcomes if "not certified" in res.reason]
     # an uncertified state is returned empty (sound, but conservative); keep it rare
     assert len(uncert) <= len(random_outcomes) // 6, [r.reason for r in uncert]
+
+
+# ------------------------------------------------------------------------------------------
+# a face's duals without its pinned dimensions (docs/robust-cones.md, section 2)
+# ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("deg", [62.0, 83.0])
+def test_a_faces_compact_duals_are_the_rows_of_the_full_ones(s2, deg):
+    """edge_bound evaluates a face (pinned dimensions of zero width) with duals over its free
+    dimensions only, the pinned values folded into the base parameters. Their rows must be the
+    free rows of the full duals, whose pinned rows are zero: the model and the lower edge's
+    candidate angle at the face's centre (the psi = 0 arc end), compared entry by entry (the
+    full evaluation is the reference)."""
+    import contact_modes.sound as SB
+
+    orc = SoundOracle(s2, s2.mode)
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal) = orc.vertices._args[:8]
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
+    assert ndim == 5
+    phi = r(deg)
+    gx, gy = s2.grasp.position
+    zlo = np.array([-0.5, 0.25, -1.0, 1.0, -1.0])  # CoM x at its upper face, CoM y at its lower
+    zhi = np.array([0.25, 1.0, -0.5, 1.0, -1.0])
+    free = np.array([0, 1, 2])
+    base0m, bdimm = base0.copy(), bdim.copy()
+    loc = {int(j): k for k, j in enumerate(free)}
+    for k in range(base0.shape[0]):
+        j = int(bdim[k])
+        if j >= 0:
+            if j in loc:
+                bdimm[k] = loc[j]
+            else:
+                base0m[k] = base0[k] + bhw[k] * zlo[j]
+                bdimm[k] = -1
+    flag = np.zeros(1, dtype=np.int64)
+    Mf = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+                  base0, bdim, bhw, nv, ns, zlo, zhi, flag)
+    Mc = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+                  base0m, bdimm, bhw, nv, ns, zlo[free], zhi[free], flag)
+    assert flag[0] == 0
+    assert Mf.shape[1] == 7 and Mc.shape[1] == 5  # value, 5 or 3 derivative rows, centre
+    rows_f = np.r_[0, free + 1, 6]
+    np.testing.assert_array_equal(Mc, Mf[:, rows_f, :])
+    np.testing.assert_array_equal(Mf[:, [4, 5], :], 0.0)  # the pinned dimensions' rows
+    pc = np.zeros(8)
+    SB.point_cone(0.5 * (zlo + zhi), phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                  snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+    assert pc[6] == 0 and int(pc[2]) == SB.C_END0  # the lower edge there: the psi = 0 end
+    ik = 1.0 / kappa**2
+    outs = []
+    for M in (Mf, Mc):
+        n = M.shape[1]
+        WC, RC, LC = np.zeros((6, n, 2)), np.zeros((4, n, 2)), np.zeros((3, n, 2))
+        A, amode, _ = SB.cand_angle(M, SB.C_END0, pc[3], 1, 0, omega, ik, pc[0], 1.0, flag, WC,
+                                    RC, LC, 0)
+        assert flag[0] == 0 and amode == 0
+        outs.append(A)
+    np.testing.assert_array_equal(outs[1], outs[0][rows_f])
+    assert np.all(outs[0][[4, 5]] == 0.0)
+    assert np.abs(outs[0][1:4]).min() > 1e-4  # a real face: the free rows are not zero
