@@ -1167,6 +1167,12 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     bdimm = bdim.copy()
     fmap = np.zeros(max(ndim, 1), dtype=np.int64)
     loc = np.zeros(max(ndim, 1), dtype=np.int64)
+    # the caches of _topology and a candidate's rows put back to all dimensions, allocated once
+    # (a box with nl free dimensions uses the first nl + 2 rows of the caches)
+    WCf = np.zeros((6, n, 2))
+    RCf = np.zeros((4, n, 2))
+    LCf = np.zeros((3, n, 2))
+    Af = np.zeros((n, 2))
     while top > 0:
         top -= 1
         zlo = blo[top].copy()
@@ -1212,9 +1218,12 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             if shared:
                 M = rootM
                 nl = ndim
-                WC = rootC[0:6].copy()
-                RC = rootC[6:10].copy()
-                LC = rootC[10:13].copy()
+                WC = WCf[:, :n]
+                RC = RCf[:, :n]
+                LC = LCf[:, :n]
+                WC[:] = rootC[0:6]
+                RC[:] = rootC[6:10]
+                LC[:] = rootC[10:13]
                 flag[0] = rooti[1]
                 kw = rooti[2]
                 topo_ok = rooti[3] == 1
@@ -1252,9 +1261,9 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
                               fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
                 stats[1] += 1
-                WC = np.zeros((6, nl + 2, 2))
-                RC = np.zeros((4, nl + 2, 2))
-                LC = np.zeros((3, nl + 2, 2))
+                WC = WCf[:, :nl + 2]
+                RC = RCf[:, :nl + 2]
+                LC = LCf[:, :nl + 2]
                 # the ray whose moment reaches the W_m = 0 line (the larger at the centre)
                 w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
                 w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
@@ -1354,7 +1363,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             break
                         stats[1] += 1
                         if nl < ndim:  # the rows of the pinned dimensions back, as zeros
-                            Af = np.zeros((n, 2))
+                            Af[:] = 0.0
                             Af[0] = A[0]
                             Af[n - 1] = A[nl + 1]
                             for li in range(nl):
