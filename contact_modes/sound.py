@@ -1150,6 +1150,9 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     # monotonicity allowed it (kind, psi), -1: none (docs/robust-cones.md, monotone faces)
     pink = np.full(budget + 2, -1, dtype=np.int64)
     pinp = np.zeros(budget + 2)
+    # per box the unwrapped edge at the centre of the non-face box it came from: a face's
+    # candidate is continuous on that box and within 90 deg of its value there (its branch)
+    pine = np.zeros(budget + 2)
     L = L0
     U = -1e300
     pc = np.empty(8)
@@ -1179,6 +1182,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         zhi = bhi[top].copy()
         pk = pink[top]
         pp = pinp[top]
+        pe = pine[top]
         reduce = False
         rk = -1
         rp = 0.0
@@ -1190,23 +1194,30 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         for i in range(ndim):
             zc[i] = 0.5 * (zlo[i] + zhi[i])
         shared = boxes == 1 and rooti[0] == 1  # side 1's root box: side 0's results
+        # A face (pk >= 0) needs no exact cone at its centre: its cover is its box's candidate,
+        # the branch comes from that box (pe), and measured on the benchmark's states its centre
+        # value never raised L beyond the other evaluations (the same sub-boxes without it)
         if shared:
             pc[:] = rootpc
-        else:
+        elif pk < 0:
             point_cone(zc, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
                        fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
             if boxes == 1:
                 rootpc[:] = pc
-        ok_split = True
-        if pc[6] == K.SPLIT:
-            stats[0] += boxes
-            return R_UNCERTIFIED, pc[6]
-        if pc[6] != K.OK:
-            stats[0] += boxes
-            return R_EMPTY, pc[6]
+        if pk < 0:
+            if pc[6] == K.SPLIT:
+                stats[0] += boxes
+                return R_UNCERTIFIED, pc[6]
+            if pc[6] != K.OK:
+                stats[0] += boxes
+                return R_EMPTY, pc[6]
         split_dim = -1
         ub = 1e300
-        if ok_split:
+        kd = -1
+        ps = 0.0
+        if pk >= 0:
+            e_a = pe
+        else:
             lo_u = ref + K._wrap(pc[0] - ref)
             hi_u = lo_u + (pc[1] - pc[0])
             e_a = lo_u if side == 0 else hi_u
@@ -1215,277 +1226,285 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 L = fa
             kd = int(pc[2 + 2 * side])
             ps = pc[3 + 2 * side]
-            if shared:
-                M = rootM
-                nl = ndim
-                WC = WCf[:, :n]
-                RC = RCf[:, :n]
-                LC = LCf[:, :n]
-                WC[:] = rootC[0:6]
-                RC[:] = rootC[6:10]
-                LC[:] = rootC[10:13]
-                flag[0] = rooti[1]
-                kw = rooti[2]
-                topo_ok = rooti[3] == 1
-                g0p = rooti[4] == 1
-                g1p = rooti[5] == 1
-                g0n = rooti[6] == 1
-                g1n = rooti[7] == 1
-                br = rooti[8]
-                cmask = rooti[9]
-            else:
-                flag[0] = 0
-                nl = 0
-                for i in range(ndim):
-                    if zhi[i] > zlo[i]:
-                        fmap[nl] = i
-                        loc[i] = nl
-                        nl += 1
-                    else:
-                        loc[i] = -1
-                if nl < ndim:
-                    for k in range(nb):
-                        j = bdim[k]
-                        if j < 0:
-                            continue
-                        if loc[j] >= 0:
-                            base0m[k] = base0[k]
-                            bdimm[k] = loc[j]
-                        else:
-                            base0m[k] = base0[k] + bhw[k] * zlo[j]
-                            bdimm[k] = -1
-                    M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                              fingers, base0m, bdimm, bhw, nv, ns, zlo[fmap[:nl]], zhi[fmap[:nl]],
-                              flag)
+        if shared:
+            M = rootM
+            nl = ndim
+            WC = WCf[:, :n]
+            RC = RCf[:, :n]
+            LC = LCf[:, :n]
+            WC[:] = rootC[0:6]
+            RC[:] = rootC[6:10]
+            LC[:] = rootC[10:13]
+            flag[0] = rooti[1]
+            kw = rooti[2]
+            topo_ok = rooti[3] == 1
+            g0p = rooti[4] == 1
+            g1p = rooti[5] == 1
+            g0n = rooti[6] == 1
+            g1n = rooti[7] == 1
+            br = rooti[8]
+            cmask = rooti[9]
+        else:
+            flag[0] = 0
+            nl = 0
+            for i in range(ndim):
+                if zhi[i] > zlo[i]:
+                    fmap[nl] = i
+                    loc[i] = nl
+                    nl += 1
                 else:
-                    M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                              fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
-                stats[1] += 1
-                WC = WCf[:, :nl + 2]
-                RC = RCf[:, :nl + 2]
-                LC = LCf[:, :nl + 2]
-                # the ray whose moment reaches the W_m = 0 line (the larger at the centre)
-                w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
-                w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
-                kw = 1 if abs(w1m) >= abs(w2m) else 2
-                # A face carrying its box's candidate bounds that candidate, not f: the cover and
-                # its topology certificate were settled on the box (docs/robust-cones.md, monotone
-                # reduction), so only the W_m = 0 point, whose branch the certificate fixes, needs
-                # it again (measured: 13 % (S1) and 21 % (S2) of the instructions, same sub-boxes)
-                topo_ok = True
-                g0p = False
-                g1p = False
-                g0n = False
-                g1n = False
-                br = 0
-                # which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points
-                cmask = 0
-                if pk < 0 or pk == C_ROOT:
-                    topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC,
-                                                                RC, LC)
-                    if kind != K.KIND_SLIDE1:
-                        cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
-                if boxes == 1:
-                    rootM[:] = M
-                    rootC[0:6] = WC
-                    rootC[6:10] = RC
-                    rootC[10:13] = LC
-                    rooti[0] = 1
-                    rooti[1] = flag[0]
-                    rooti[2] = kw
-                    rooti[3] = 1 if topo_ok else 0
-                    rooti[4] = 1 if g0p else 0
-                    rooti[5] = 1 if g1p else 0
-                    rooti[6] = 1 if g0n else 0
-                    rooti[7] = 1 if g1n else 0
-                    rooti[8] = br
-                    rooti[9] = cmask
-            if topo_ok and flag[0] == 0:
-                # candidate set J covering every point of the sub-box
-                nj = 0
-                jk = np.empty(2, dtype=np.int64)
-                jp = np.empty(2)
-                good = True
-                if pk >= 0:
-                    jk[0] = pk  # the candidate that bounds the box this face came from
-                    jp[0] = pp
-                    nj = 1
-                elif kind == K.KIND_SLIDE1:
-                    jk[0] = kd
+                    loc[i] = -1
+            if nl < ndim:
+                for k in range(nb):
+                    j = bdim[k]
+                    if j < 0:
+                        continue
+                    if loc[j] >= 0:
+                        base0m[k] = base0[k]
+                        bdimm[k] = loc[j]
+                    else:
+                        base0m[k] = base0[k] + bhw[k] * zlo[j]
+                        bdimm[k] = -1
+                M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                          fingers, base0m, bdimm, bhw, nv, ns, zlo[fmap[:nl]], zhi[fmap[:nl]],
+                          flag)
+            else:
+                M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                          fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
+            stats[1] += 1
+            WC = WCf[:, :nl + 2]
+            RC = RCf[:, :nl + 2]
+            LC = LCf[:, :nl + 2]
+            # the ray whose moment reaches the W_m = 0 line (the larger at the centre)
+            w1m = 0.5 * (M[S_W1 + 2][0, 0] + M[S_W1 + 2][0, 1])
+            w2m = 0.5 * (M[S_W2 + 2][0, 0] + M[S_W2 + 2][0, 1])
+            kw = 1 if abs(w1m) >= abs(w2m) else 2
+            # A face carrying its box's candidate bounds that candidate, not f: the cover and
+            # its topology certificate were settled on the box (docs/robust-cones.md, monotone
+            # reduction), so only the W_m = 0 point, whose branch the certificate fixes, needs
+            # it again (measured: 13 % (S1) and 21 % (S2) of the instructions, same sub-boxes)
+            topo_ok = True
+            g0p = False
+            g1p = False
+            g0n = False
+            g1n = False
+            br = 0
+            # which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points
+            cmask = 0
+            if pk < 0 or pk == C_ROOT:
+                topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC,
+                                                            RC, LC)
+                if kind != K.KIND_SLIDE1:
+                    cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
+            if boxes == 1:
+                rootM[:] = M
+                rootC[0:6] = WC
+                rootC[6:10] = RC
+                rootC[10:13] = LC
+                rooti[0] = 1
+                rooti[1] = flag[0]
+                rooti[2] = kw
+                rooti[3] = 1 if topo_ok else 0
+                rooti[4] = 1 if g0p else 0
+                rooti[5] = 1 if g1p else 0
+                rooti[6] = 1 if g0n else 0
+                rooti[7] = 1 if g1n else 0
+                rooti[8] = br
+                rooti[9] = cmask
+        if topo_ok and flag[0] == 0:
+            # candidate set J covering every point of the sub-box
+            nj = 0
+            jk = np.empty(2, dtype=np.int64)
+            jp = np.empty(2)
+            good = True
+            if pk >= 0:
+                jk[0] = pk  # the candidate that bounds the box this face came from
+                jp[0] = pp
+                nj = 1
+            elif kind == K.KIND_SLIDE1:
+                jk[0] = kd
+                jp[0] = 0.0
+                nj = 1
+            elif kd == C_END0 or kd == C_END1:
+                gp = g0p if kd == C_END0 else g1p
+                go = g1p if kd == C_END0 else g0p
+                jk[0] = kd
+                jp[0] = ps
+                nj = 1
+                if not gp:
+                    if go and br != 0:
+                        jk[1] = C_ROOT
+                        jp[1] = 0.0
+                        nj = 2
+                    else:
+                        good = False
+            elif kd == C_ROOT:
+                if br == 0:
+                    good = False
+                else:
+                    jk[0] = C_ROOT
                     jp[0] = 0.0
                     nj = 1
-                elif kd == C_END0 or kd == C_END1:
-                    gp = g0p if kd == C_END0 else g1p
-                    go = g1p if kd == C_END0 else g0p
-                    jk[0] = kd
-                    jp[0] = ps
-                    nj = 1
-                    if not gp:
-                        if go and br != 0:
-                            jk[1] = C_ROOT
-                            jp[1] = 0.0
-                            nj = 2
+                    if not ((g0p and g1n) or (g0n and g1p)):
+                        # one end uncertain: where it is admissible it is a candidate
+                        if g1p:
+                            jk[1] = C_END0
                         else:
-                            good = False
-                elif kd == C_ROOT:
-                    if br == 0:
+                            jk[1] = C_END1
+                        jp[1] = 0.0 if g1p else 0.5 * math.pi
+                        nj = 2
+            else:  # tangent
+                _, _, gt = psi_point(M, math.cos(ps), math.sin(ps), omega, ik, flag)
+                if flag[0] != 0 or not gt[0, 0] > 0.0:
+                    good = False
+                jk[0] = C_TAN
+                jp[0] = ps
+                nj = 1
+            if good:
+                # an interval-certified bound per candidate (mean value form on the face
+                # selected by the certified derivative signs)
+                ub = -1e300
+                best_w = -1.0
+                for q in range(nj):
+                    kq = jk[q]
+                    A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
+                                                 flag, WC, RC, LC, cmask)
+                    if flag[0] != 0:
                         good = False
-                    else:
-                        jk[0] = C_ROOT
-                        jp[0] = 0.0
-                        nj = 1
-                        if not ((g0p and g1n) or (g0n and g1p)):
-                            # one end uncertain: where it is admissible it is a candidate
-                            if g1p:
-                                jk[1] = C_END0
-                            else:
-                                jk[1] = C_END1
-                            jp[1] = 0.0 if g1p else 0.5 * math.pi
-                            nj = 2
-                else:  # tangent
-                    _, _, gt = psi_point(M, math.cos(ps), math.sin(ps), omega, ik, flag)
-                    if flag[0] != 0 or not gt[0, 0] > 0.0:
-                        good = False
-                    jk[0] = C_TAN
-                    jp[0] = ps
-                    nj = 1
-                if good:
-                    # an interval-certified bound per candidate (mean value form on the face
-                    # selected by the certified derivative signs)
-                    ub = -1e300
-                    best_w = -1.0
-                    for q in range(nj):
-                        kq = jk[q]
-                        A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
-                                                     flag, WC, RC, LC, cmask)
-                        if flag[0] != 0:
-                            good = False
+                        break
+                    stats[1] += 1
+                    if nl < ndim:  # the rows of the pinned dimensions back, as zeros
+                        Af[:] = 0.0
+                        Af[0] = A[0]
+                        Af[n - 1] = A[nl + 1]
+                        for li in range(nl):
+                            Af[fmap[li] + 1] = A[li + 1]
+                        A = Af
+                        if hint >= 0:
+                            hint = fmap[hint]
+                    if amode == 2:
+                        if pk >= 0:
+                            good = False  # admissible on the face (it was on its box)
                             break
-                        stats[1] += 1
-                        if nl < ndim:  # the rows of the pinned dimensions back, as zeros
-                            Af[:] = 0.0
-                            Af[0] = A[0]
-                            Af[n - 1] = A[nl + 1]
-                            for li in range(nl):
-                                Af[fmap[li] + 1] = A[li + 1]
-                            A = Af
-                            if hint >= 0:
-                                hint = fmap[hint]
-                        if amode == 2:
-                            if pk >= 0:
-                                good = False  # admissible on the face (it was on its box)
-                                break
-                            continue  # inadmissible on the whole sub-box: not needed
-                        if amode == 1:
-                            ub = max(ub, A[0, 1])  # value enclosure over the admissible part
-                            if hint >= 0 and zhi[hint] - zlo[hint] > 1e-6 and best_w < 1e6:
-                                best_w = 1e6
-                                split_dim = hint  # shrink the range of W_m first
-                            continue
-                        th_c = sign * A[n - 1, 0]  # the candidate's angle at the centre
-                        # face point: certified monotone dims at their worst face
-                        slack = 0.0
-                        for i in range(ndim):
-                            glo = A[i + 1, 0]
-                            ghi = A[i + 1, 1]
-                            mono[i] = (glo > 0.0 or ghi < 0.0) and zhi[i] > zlo[i]
-                            if glo > 0.0:
+                        continue  # inadmissible on the whole sub-box: not needed
+                    if amode == 1:
+                        ub = max(ub, A[0, 1])  # value enclosure over the admissible part
+                        if hint >= 0 and zhi[hint] - zlo[hint] > 1e-6 and best_w < 1e6:
+                            best_w = 1e6
+                            split_dim = hint  # shrink the range of W_m first
+                        continue
+                    th_c = sign * A[n - 1, 0]  # the candidate's angle at the centre
+                    # face point: certified monotone dims at their worst face
+                    slack = 0.0
+                    for i in range(ndim):
+                        glo = A[i + 1, 0]
+                        ghi = A[i + 1, 1]
+                        mono[i] = (glo > 0.0 or ghi < 0.0) and zhi[i] > zlo[i]
+                        if glo > 0.0:
+                            zf[i] = zhi[i]
+                            gmax[i] = 0.0
+                        elif ghi < 0.0:
+                            zf[i] = zlo[i]
+                            gmax[i] = 0.0
+                        else:
+                            # anchor this dimension where its mean value slack is least:
+                            # centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi
+                            s_c = max(-glo, ghi)
+                            s_h = -2.0 * glo
+                            s_l = 2.0 * ghi
+                            if s_c <= s_h and s_c <= s_l:
+                                zf[i] = zc[i]
+                                gmax[i] = s_c
+                            elif s_h <= s_l:
                                 zf[i] = zhi[i]
-                                gmax[i] = 0.0
-                            elif ghi < 0.0:
-                                zf[i] = zlo[i]
-                                gmax[i] = 0.0
+                                gmax[i] = s_h
                             else:
-                                # anchor this dimension where its mean value slack is least:
-                                # centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi
-                                s_c = max(-glo, ghi)
-                                s_h = -2.0 * glo
-                                s_l = 2.0 * ghi
-                                if s_c <= s_h and s_c <= s_l:
-                                    zf[i] = zc[i]
-                                    gmax[i] = s_c
-                                elif s_h <= s_l:
-                                    zf[i] = zhi[i]
-                                    gmax[i] = s_h
-                                else:
-                                    zf[i] = zlo[i]
-                                    gmax[i] = s_l
-                                slack += gmax[i]
-                        for i in range(ndim):
-                            w = max(abs(A[i + 1, 0]), abs(A[i + 1, 1]))
-                            if w > best_w and zhi[i] > zlo[i]:
-                                best_w = w
-                                split_dim = i
-                        # the candidate at the anchor point, on the branch of the centre
-                        # (within 90 deg of the centre's direction, certified above)
-                        af = point_candidate(zf, kq, jp[q], br, phi, gx, gy, omega, kind, ctype,
-                                             cidx, eidx, along, slide, snormal, fingers, kappa,
-                                             base0, bdim, bhw, nv, ns, nc)
-                        if not math.isfinite(af):
-                            good = False
-                            break
-                        vf = sign * (th_c + K._wrap(af - th_c))
-                        ubq = min(A[0, 1], vf + slack)
-                        # one free dimension: bound it from both of its faces, with the exact
-                        # values there and the derivative interval [-qn, pn] (two lines)
-                        nfree = 0
-                        ifree = -1
-                        for i in range(ndim):
-                            if not (A[i + 1, 0] > 0.0 or A[i + 1, 1] < 0.0) and zhi[i] > zlo[i]:
-                                nfree += 1
-                                ifree = i
-                        if nj == 1 and mono.any():
-                            reduce = True  # the one candidate bounds f and is monotone there
-                            rk = kq
-                            rp = jp[q]
-                        if nfree == 1:
-                            zf2[:] = zf
-                            zf2[ifree] = zlo[ifree]
-                            am = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, omega, kind,
-                                                 ctype, cidx, eidx, along, slide, snormal,
-                                                 fingers, kappa, base0, bdim, bhw, nv, ns, nc)
-                            zf2[ifree] = zhi[ifree]
-                            ap = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, omega, kind,
-                                                 ctype, cidx, eidx, along, slide, snormal,
-                                                 fingers, kappa, base0, bdim, bhw, nv, ns, nc)
-                            if math.isfinite(am) and math.isfinite(ap):
-                                va = sign * (th_c + K._wrap(am - th_c))
-                                vb = sign * (th_c + K._wrap(ap - th_c))
-                                pn = max(A[ifree + 1, 1], 0.0)   # f' <= pn (per unit u)
-                                qn = max(-A[ifree + 1, 0], 0.0)  # f' >= -qn
-                                if pn + qn > 0.0:
-                                    us = (vb - va + qn - pn) / (pn + qn)
-                                else:
-                                    us = 0.0
-                                if us >= 1.0:
-                                    two = va + 2.0 * pn
-                                elif us <= -1.0:
-                                    two = vb + 2.0 * qn
-                                else:
-                                    two = va + pn * (us + 1.0)
-                                two = max(two, max(va, vb))
-                                ubq = min(ubq, two)
-                        if ubq > ub:
-                            ub = ubq
-                        # the exact edge at the face point improves the lower bound; with one
-                        # candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L
-                        if nj == 1 and not vf > L:
-                            continue
-                        point_cone(zf, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
-                                   slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
-                                   pc)
-                        if pc[6] == K.SPLIT:
-                            stats[0] += boxes
-                            return R_UNCERTIFIED, pc[6]
-                        if pc[6] != K.OK:
-                            stats[0] += boxes
-                            return R_EMPTY, pc[6]
-                        lf = ref + K._wrap(pc[0] - ref)
-                        ef = lf if side == 0 else lf + (pc[1] - pc[0])
-                        if sign * ef > L:
-                            L = sign * ef
-                    if not good or ub < -1e299:
-                        ub = 1e300
+                                zf[i] = zlo[i]
+                                gmax[i] = s_l
+                            slack += gmax[i]
+                    for i in range(ndim):
+                        w = max(abs(A[i + 1, 0]), abs(A[i + 1, 1]))
+                        if w > best_w and zhi[i] > zlo[i]:
+                            best_w = w
+                            split_dim = i
+                    # the candidate at the anchor point, on the branch of the centre
+                    # (within 90 deg of the centre's direction, certified above)
+                    af = point_candidate(zf, kq, jp[q], br, phi, gx, gy, omega, kind, ctype,
+                                         cidx, eidx, along, slide, snormal, fingers, kappa,
+                                         base0, bdim, bhw, nv, ns, nc)
+                    if not math.isfinite(af):
+                        good = False
+                        break
+                    vf = sign * (th_c + K._wrap(af - th_c))
+                    ubq = min(A[0, 1], vf + slack)
+                    # one free dimension: bound it from both of its faces, with the exact
+                    # values there and the derivative interval [-qn, pn] (two lines)
+                    nfree = 0
+                    ifree = -1
+                    for i in range(ndim):
+                        if not (A[i + 1, 0] > 0.0 or A[i + 1, 1] < 0.0) and zhi[i] > zlo[i]:
+                            nfree += 1
+                            ifree = i
+                    if nj == 1 and mono.any():
+                        reduce = True  # the one candidate bounds f and is monotone there
+                        rk = kq
+                        rp = jp[q]
+                    if nfree == 1:
+                        zf2[:] = zf
+                        zf2[ifree] = zlo[ifree]
+                        am = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, omega, kind,
+                                             ctype, cidx, eidx, along, slide, snormal,
+                                             fingers, kappa, base0, bdim, bhw, nv, ns, nc)
+                        zf2[ifree] = zhi[ifree]
+                        ap = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, omega, kind,
+                                             ctype, cidx, eidx, along, slide, snormal,
+                                             fingers, kappa, base0, bdim, bhw, nv, ns, nc)
+                        if math.isfinite(am) and math.isfinite(ap):
+                            va = sign * (th_c + K._wrap(am - th_c))
+                            vb = sign * (th_c + K._wrap(ap - th_c))
+                            pn = max(A[ifree + 1, 1], 0.0)   # f' <= pn (per unit u)
+                            qn = max(-A[ifree + 1, 0], 0.0)  # f' >= -qn
+                            if pn + qn > 0.0:
+                                us = (vb - va + qn - pn) / (pn + qn)
+                            else:
+                                us = 0.0
+                            if us >= 1.0:
+                                two = va + 2.0 * pn
+                            elif us <= -1.0:
+                                two = vb + 2.0 * qn
+                            else:
+                                two = va + pn * (us + 1.0)
+                            two = max(two, max(va, vb))
+                            ubq = min(ubq, two)
+                    if ubq > ub:
+                        ub = ubq
+                    # the exact edge at the face point improves the lower bound; with one
+                    # candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L
+                    if nj == 1 and not vf > L:
+                        continue
+                    # a box vertex: its exact cone is one of the vertex cones, so its edge
+                    # is already in L0 <= L
+                    at_vertex = True
+                    for i in range(ndim):
+                        if abs(zf[i]) != 1.0:
+                            at_vertex = False
+                    if at_vertex:
+                        continue
+                    point_cone(zf, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
+                               slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
+                               pc)
+                    if pc[6] == K.SPLIT:
+                        stats[0] += boxes
+                        return R_UNCERTIFIED, pc[6]
+                    if pc[6] != K.OK:
+                        stats[0] += boxes
+                        return R_EMPTY, pc[6]
+                    lf = ref + K._wrap(pc[0] - ref)
+                    ef = lf if side == 0 else lf + (pc[1] - pc[0])
+                    if sign * ef > L:
+                        L = sign * ef
+                if not good or ub < -1e299:
+                    ub = 1e300
         if boxes == 1 and not reduce and ub > L + tol and fv.shape[0] > 0:
             # the first box neither prunes nor reduces: a better incumbent (measured against
             # 3 vertices x 7 points whenever the first box did not prune: the same sub-boxes on
@@ -1515,6 +1534,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     bhi[top, i] = zf[i]
             pink[top] = rk
             pinp[top] = rp
+            pine[top] = e_a
             top += 1
             continue
         # subdivide
@@ -1541,6 +1561,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         pinp[top] = pp
         pink[top + 1] = pk
         pinp[top + 1] = pp
+        pine[top] = e_a
+        pine[top + 1] = e_a
         top += 2
     stats[0] += boxes
     return R_OK, U

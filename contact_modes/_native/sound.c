@@ -1819,7 +1819,7 @@ typedef struct {
 static int edge_bound(int side, double ref, double L0, double phi, double gx, double gy,
                       const k_mode *md, const k_sound *sp, const double *fv, int64_t nfv,
                       int64_t *stats, double *blo, double *bhi, int64_t *pin_k, double *pin_p,
-                      root_cache *root, double *bound)
+                      double *pin_e, root_cache *root, double *bound)
 {
     int64_t ndim = sp->ndim;
     int64_t budget = sp->budget;
@@ -1840,8 +1840,10 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
      * monotonicity allowed it (kind, psi), -1: none (docs/robust-cones.md, monotone faces) */
     int64_t *pink = pin_k;
     double *pinp = pin_p;
+    double *pine = pin_e;  /* the unwrapped edge at the centre of the non-face box it came from */
     pink[0] = -1;
     pinp[0] = 0.0;
+    pine[0] = 0.0;
     double L = L0;
     double U = -1e300;
     double pc[8] = {0.0};
@@ -1878,6 +1880,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         memcpy(zhi, bhi + top * ndim, sizeof(double) * ndim);
         int64_t pk = pink[top];
         double pp = pinp[top];
+        double pe = pine[top];
         int reduce = 0;
         int64_t rk = -1;
         double rp = 0.0;
@@ -1891,340 +1894,356 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         for (int64_t i = 0; i < ndim; i++)
             zc[i] = 0.5 * (zlo[i] + zhi[i]);
         int shared = boxes == 1 && root->valid == 1;  /* side 1's root box: side 0's results */
+        /* a face (pk >= 0) needs no exact cone at its centre: its cover is its box's candidate
+         * and its branch comes from that box (pe) (sound.py) */
         if (shared) {
             memcpy(pc, root->pc, sizeof(pc));
-        } else {
+        } else if (pk < 0) {
             point_cone(zc, phi, gx, gy, md, sp, pc);
             if (boxes == 1)
                 memcpy(root->pc, pc, sizeof(pc));
         }
-        int ok_split = 1;
-        if (pc[6] == K_SPLIT) {
-            stats[0] += boxes;
-            *bound = pc[6];
-            return R_UNCERTIFIED;
-        }
-        if (pc[6] != K_OK) {
-            stats[0] += boxes;
-            *bound = pc[6];
-            return R_EMPTY;
+        if (pk < 0) {
+            if (pc[6] == K_SPLIT) {
+                stats[0] += boxes;
+                *bound = pc[6];
+                return R_UNCERTIFIED;
+            }
+            if (pc[6] != K_OK) {
+                stats[0] += boxes;
+                *bound = pc[6];
+                return R_EMPTY;
+            }
         }
         int64_t split_dim = -1;
         double ub = 1e300;
-        if (ok_split) {
+        int64_t kd = -1;
+        double ps = 0.0;
+        double e_a;
+        if (pk >= 0) {
+            e_a = pe;
+        } else {
             double lo_u = ref + k_wrap(pc[0] - ref);
             double hi_u = lo_u + (pc[1] - pc[0]);
-            double e_a = side == 0 ? lo_u : hi_u;
+            e_a = side == 0 ? lo_u : hi_u;
             double fa = sign * e_a;
             if (fa > L)
                 L = fa;
-            int64_t kd = (int64_t)pc[2 + 2 * side];
-            double ps = pc[3 + 2 * side];
-            int nl, kw, g0p, g1p, g0n, g1n, br, topo_ok, cmask;
-            if (shared) {
-                memcpy(M, root->M, sizeof(M));
-                nl = (int)ndim;
-                memcpy(WC, root->WC, sizeof(WC));
-                memcpy(RC, root->RC, sizeof(RC));
-                memcpy(LC, root->LC, sizeof(LC));
-                flag = root->flag;
-                kw = root->kw;
-                topo_ok = root->topo_ok;
-                g0p = root->g0p;
-                g1p = root->g1p;
-                g0n = root->g0n;
-                g1n = root->g1n;
-                br = root->br;
-                cmask = root->cmask;
-            } else {
-                flag = 0;
-                nl = 0;
-                for (int64_t i = 0; i < ndim; i++) {
-                    if (zhi[i] > zlo[i]) {
-                        fmap[nl] = i;
-                        loc[i] = nl;
-                        nl += 1;
-                    } else {
-                        loc[i] = -1;
-                    }
-                }
-                if (nl < ndim) {
-                    for (int64_t k = 0; k < nb; k++) {
-                        int64_t j = sp->bdim[k];
-                        if (j < 0)
-                            continue;
-                        if (loc[j] >= 0) {
-                            base0m[k] = sp->base0[k];
-                            bdimm[k] = loc[j];
-                        } else {
-                            base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
-                            bdimm[k] = -1;
-                        }
-                    }
-                    for (int li = 0; li < nl; li++) {
-                        zlom[li] = zlo[fmap[li]];
-                        zhim[li] = zhi[fmap[li]];
-                    }
-                    spm.ndim = nl;
-                    model(phi, gx, gy, md, &spm, zlom, zhim, &flag, M);
+            kd = (int64_t)pc[2 + 2 * side];
+            ps = pc[3 + 2 * side];
+        }
+        int nl, kw, g0p, g1p, g0n, g1n, br, topo_ok, cmask;
+        if (shared) {
+            memcpy(M, root->M, sizeof(M));
+            nl = (int)ndim;
+            memcpy(WC, root->WC, sizeof(WC));
+            memcpy(RC, root->RC, sizeof(RC));
+            memcpy(LC, root->LC, sizeof(LC));
+            flag = root->flag;
+            kw = root->kw;
+            topo_ok = root->topo_ok;
+            g0p = root->g0p;
+            g1p = root->g1p;
+            g0n = root->g0n;
+            g1n = root->g1n;
+            br = root->br;
+            cmask = root->cmask;
+        } else {
+            flag = 0;
+            nl = 0;
+            for (int64_t i = 0; i < ndim; i++) {
+                if (zhi[i] > zlo[i]) {
+                    fmap[nl] = i;
+                    loc[i] = nl;
+                    nl += 1;
                 } else {
-                    model(phi, gx, gy, md, sp, zlo, zhi, &flag, M);
-                }
-                stats[1] += 1;
-                /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
-                double w1m = 0.5 * (M[S_W1 + 2].v[0][0] + M[S_W1 + 2].v[0][1]);
-                double w2m = 0.5 * (M[S_W2 + 2].v[0][0] + M[S_W2 + 2].v[0][1]);
-                kw = fabs(w1m) >= fabs(w2m) ? 1 : 2;
-                /* a face carrying its box's candidate bounds that candidate, not f: only the
-                 * W_m = 0 point, whose branch the certificate fixes, needs it again (sound.py) */
-                g0p = 0, g1p = 0, g0n = 0, g1n = 0, br = 0;
-                topo_ok = 1;
-                /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
-                cmask = 0;
-                if (pk < 0 || pk == C_ROOT) {
-                    topo_ok = _topology(M, kind, omega, ik, kw, nl + 2, &flag, WC, RC, LC, &g0p,
-                                        &g1p, &g0n, &g1n, &br);
-                    if (kind != K_KIND_SLIDE1)
-                        cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
-                }
-                if (boxes == 1) {
-                    memcpy(root->M, M, sizeof(M));
-                    memcpy(root->WC, WC, sizeof(WC));
-                    memcpy(root->RC, RC, sizeof(RC));
-                    memcpy(root->LC, LC, sizeof(LC));
-                    root->valid = 1;
-                    root->flag = flag;
-                    root->kw = kw;
-                    root->topo_ok = topo_ok;
-                    root->g0p = g0p;
-                    root->g1p = g1p;
-                    root->g0n = g0n;
-                    root->g1n = g1n;
-                    root->br = br;
-                    root->cmask = cmask;
+                    loc[i] = -1;
                 }
             }
-            int nm = nl + 2;  /* rows of the model's duals */
-            if (topo_ok && flag == 0) {
-                /* candidate set J covering every point of the sub-box */
-                int nj = 0;
-                int64_t jk[2] = {0, 0};
-                double jp[2] = {0.0, 0.0};
-                int good = 1;
-                if (pk >= 0) {
-                    jk[0] = pk;  /* the candidate that bounds the box this face came from */
-                    jp[0] = pp;
-                    nj = 1;
-                } else if (kind == K_KIND_SLIDE1) {
-                    jk[0] = kd;
+            if (nl < ndim) {
+                for (int64_t k = 0; k < nb; k++) {
+                    int64_t j = sp->bdim[k];
+                    if (j < 0)
+                        continue;
+                    if (loc[j] >= 0) {
+                        base0m[k] = sp->base0[k];
+                        bdimm[k] = loc[j];
+                    } else {
+                        base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
+                        bdimm[k] = -1;
+                    }
+                }
+                for (int li = 0; li < nl; li++) {
+                    zlom[li] = zlo[fmap[li]];
+                    zhim[li] = zhi[fmap[li]];
+                }
+                spm.ndim = nl;
+                model(phi, gx, gy, md, &spm, zlom, zhim, &flag, M);
+            } else {
+                model(phi, gx, gy, md, sp, zlo, zhi, &flag, M);
+            }
+            stats[1] += 1;
+            /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
+            double w1m = 0.5 * (M[S_W1 + 2].v[0][0] + M[S_W1 + 2].v[0][1]);
+            double w2m = 0.5 * (M[S_W2 + 2].v[0][0] + M[S_W2 + 2].v[0][1]);
+            kw = fabs(w1m) >= fabs(w2m) ? 1 : 2;
+            /* a face carrying its box's candidate bounds that candidate, not f: only the
+             * W_m = 0 point, whose branch the certificate fixes, needs it again (sound.py) */
+            g0p = 0, g1p = 0, g0n = 0, g1n = 0, br = 0;
+            topo_ok = 1;
+            /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
+            cmask = 0;
+            if (pk < 0 || pk == C_ROOT) {
+                topo_ok = _topology(M, kind, omega, ik, kw, nl + 2, &flag, WC, RC, LC, &g0p,
+                                    &g1p, &g0n, &g1n, &br);
+                if (kind != K_KIND_SLIDE1)
+                    cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
+            }
+            if (boxes == 1) {
+                memcpy(root->M, M, sizeof(M));
+                memcpy(root->WC, WC, sizeof(WC));
+                memcpy(root->RC, RC, sizeof(RC));
+                memcpy(root->LC, LC, sizeof(LC));
+                root->valid = 1;
+                root->flag = flag;
+                root->kw = kw;
+                root->topo_ok = topo_ok;
+                root->g0p = g0p;
+                root->g1p = g1p;
+                root->g0n = g0n;
+                root->g1n = g1n;
+                root->br = br;
+                root->cmask = cmask;
+            }
+        }
+        int nm = nl + 2;  /* rows of the model's duals */
+        if (topo_ok && flag == 0) {
+            /* candidate set J covering every point of the sub-box */
+            int nj = 0;
+            int64_t jk[2] = {0, 0};
+            double jp[2] = {0.0, 0.0};
+            int good = 1;
+            if (pk >= 0) {
+                jk[0] = pk;  /* the candidate that bounds the box this face came from */
+                jp[0] = pp;
+                nj = 1;
+            } else if (kind == K_KIND_SLIDE1) {
+                jk[0] = kd;
+                jp[0] = 0.0;
+                nj = 1;
+            } else if (kd == C_END0 || kd == C_END1) {
+                int gp = kd == C_END0 ? g0p : g1p;
+                int go = kd == C_END0 ? g1p : g0p;
+                jk[0] = kd;
+                jp[0] = ps;
+                nj = 1;
+                if (!gp) {
+                    if (go && br != 0) {
+                        jk[1] = C_ROOT;
+                        jp[1] = 0.0;
+                        nj = 2;
+                    } else {
+                        good = 0;
+                    }
+                }
+            } else if (kd == C_ROOT) {
+                if (br == 0) {
+                    good = 0;
+                } else {
+                    jk[0] = C_ROOT;
                     jp[0] = 0.0;
                     nj = 1;
-                } else if (kd == C_END0 || kd == C_END1) {
-                    int gp = kd == C_END0 ? g0p : g1p;
-                    int go = kd == C_END0 ? g1p : g0p;
-                    jk[0] = kd;
-                    jp[0] = ps;
-                    nj = 1;
-                    if (!gp) {
-                        if (go && br != 0) {
-                            jk[1] = C_ROOT;
-                            jp[1] = 0.0;
-                            nj = 2;
+                    if (!((g0p && g1n) || (g0n && g1p))) {
+                        /* one end uncertain: where it is admissible it is a candidate */
+                        if (g1p)
+                            jk[1] = C_END0;
+                        else
+                            jk[1] = C_END1;
+                        jp[1] = g1p ? 0.0 : 0.5 * SB_PI;
+                        nj = 2;
+                    }
+                }
+            } else {  /* tangent */
+                dual tdx, tdy, gt;
+                psi_point(M, cos(ps), sin(ps), omega, ik, nm, &flag, &tdx, &tdy, &gt);
+                if (flag != 0 || !(gt.v[0][0] > 0.0))
+                    good = 0;
+                jk[0] = C_TAN;
+                jp[0] = ps;
+                nj = 1;
+            }
+            if (good) {
+                /* an interval-certified bound per candidate (mean value form on the face
+                 * selected by the certified derivative signs) */
+                ub = -1e300;
+                double best_w = -1.0;
+                for (int q = 0; q < nj; q++) {
+                    int64_t kq = jk[q];
+                    int amode, hint;
+                    cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, nm, &flag, WC, RC,
+                               LC, cmask, nl < ndim ? &Aout : &A, &amode, &hint);
+                    if (flag != 0) {
+                        good = 0;
+                        break;
+                    }
+                    stats[1] += 1;
+                    if (nl < ndim) {  /* the rows of the pinned dimensions back, as zeros */
+                        for (int i = 0; i < n; i++) {
+                            A.v[i][0] = 0.0;
+                            A.v[i][1] = 0.0;
+                        }
+                        A.v[0][0] = Aout.v[0][0];
+                        A.v[0][1] = Aout.v[0][1];
+                        A.v[n - 1][0] = Aout.v[nl + 1][0];
+                        A.v[n - 1][1] = Aout.v[nl + 1][1];
+                        for (int li = 0; li < nl; li++) {
+                            A.v[fmap[li] + 1][0] = Aout.v[li + 1][0];
+                            A.v[fmap[li] + 1][1] = Aout.v[li + 1][1];
+                        }
+                        if (hint >= 0)
+                            hint = (int)fmap[hint];
+                    }
+                    if (amode == 2) {
+                        if (pk >= 0) {
+                            good = 0;  /* admissible on the face (it was on its box) */
+                            break;
+                        }
+                        continue;  /* inadmissible on the whole sub-box: not needed */
+                    }
+                    if (amode == 1) {
+                        ub = PYMAX(ub, A.v[0][1]);  /* value enclosure over the admissible part */
+                        if (hint >= 0 && zhi[hint] - zlo[hint] > 1e-6 && best_w < 1e6) {
+                            best_w = 1e6;
+                            split_dim = hint;  /* shrink the range of W_m first */
+                        }
+                        continue;
+                    }
+                    double th_c = sign * A.v[n - 1][0];  /* the candidate's angle at the centre */
+                    /* face point: certified monotone dims at their worst face */
+                    double slack = 0.0;
+                    for (int64_t i = 0; i < ndim; i++) {
+                        double glo = A.v[i + 1][0];
+                        double ghi = A.v[i + 1][1];
+                        mono[i] = (glo > 0.0 || ghi < 0.0) && zhi[i] > zlo[i];
+                        if (glo > 0.0) {
+                            zf[i] = zhi[i];
+                            gmax[i] = 0.0;
+                        } else if (ghi < 0.0) {
+                            zf[i] = zlo[i];
+                            gmax[i] = 0.0;
                         } else {
-                            good = 0;
-                        }
-                    }
-                } else if (kd == C_ROOT) {
-                    if (br == 0) {
-                        good = 0;
-                    } else {
-                        jk[0] = C_ROOT;
-                        jp[0] = 0.0;
-                        nj = 1;
-                        if (!((g0p && g1n) || (g0n && g1p))) {
-                            /* one end uncertain: where it is admissible it is a candidate */
-                            if (g1p)
-                                jk[1] = C_END0;
-                            else
-                                jk[1] = C_END1;
-                            jp[1] = g1p ? 0.0 : 0.5 * SB_PI;
-                            nj = 2;
-                        }
-                    }
-                } else {  /* tangent */
-                    dual tdx, tdy, gt;
-                    psi_point(M, cos(ps), sin(ps), omega, ik, nm, &flag, &tdx, &tdy, &gt);
-                    if (flag != 0 || !(gt.v[0][0] > 0.0))
-                        good = 0;
-                    jk[0] = C_TAN;
-                    jp[0] = ps;
-                    nj = 1;
-                }
-                if (good) {
-                    /* an interval-certified bound per candidate (mean value form on the face
-                     * selected by the certified derivative signs) */
-                    ub = -1e300;
-                    double best_w = -1.0;
-                    for (int q = 0; q < nj; q++) {
-                        int64_t kq = jk[q];
-                        int amode, hint;
-                        cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, nm, &flag, WC, RC,
-                                   LC, cmask, nl < ndim ? &Aout : &A, &amode, &hint);
-                        if (flag != 0) {
-                            good = 0;
-                            break;
-                        }
-                        stats[1] += 1;
-                        if (nl < ndim) {  /* the rows of the pinned dimensions back, as zeros */
-                            for (int i = 0; i < n; i++) {
-                                A.v[i][0] = 0.0;
-                                A.v[i][1] = 0.0;
-                            }
-                            A.v[0][0] = Aout.v[0][0];
-                            A.v[0][1] = Aout.v[0][1];
-                            A.v[n - 1][0] = Aout.v[nl + 1][0];
-                            A.v[n - 1][1] = Aout.v[nl + 1][1];
-                            for (int li = 0; li < nl; li++) {
-                                A.v[fmap[li] + 1][0] = Aout.v[li + 1][0];
-                                A.v[fmap[li] + 1][1] = Aout.v[li + 1][1];
-                            }
-                            if (hint >= 0)
-                                hint = (int)fmap[hint];
-                        }
-                        if (amode == 2) {
-                            if (pk >= 0) {
-                                good = 0;  /* admissible on the face (it was on its box) */
-                                break;
-                            }
-                            continue;  /* inadmissible on the whole sub-box: not needed */
-                        }
-                        if (amode == 1) {
-                            ub = PYMAX(ub, A.v[0][1]);  /* value enclosure over the admissible part */
-                            if (hint >= 0 && zhi[hint] - zlo[hint] > 1e-6 && best_w < 1e6) {
-                                best_w = 1e6;
-                                split_dim = hint;  /* shrink the range of W_m first */
-                            }
-                            continue;
-                        }
-                        double th_c = sign * A.v[n - 1][0];  /* the candidate's angle at the centre */
-                        /* face point: certified monotone dims at their worst face */
-                        double slack = 0.0;
-                        for (int64_t i = 0; i < ndim; i++) {
-                            double glo = A.v[i + 1][0];
-                            double ghi = A.v[i + 1][1];
-                            mono[i] = (glo > 0.0 || ghi < 0.0) && zhi[i] > zlo[i];
-                            if (glo > 0.0) {
+                            /* anchor this dimension where its mean value slack is least:
+                             * centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi */
+                            double s_c = PYMAX(-glo, ghi);
+                            double s_h = -2.0 * glo;
+                            double s_l = 2.0 * ghi;
+                            if (s_c <= s_h && s_c <= s_l) {
+                                zf[i] = zc[i];
+                                gmax[i] = s_c;
+                            } else if (s_h <= s_l) {
                                 zf[i] = zhi[i];
-                                gmax[i] = 0.0;
-                            } else if (ghi < 0.0) {
-                                zf[i] = zlo[i];
-                                gmax[i] = 0.0;
+                                gmax[i] = s_h;
                             } else {
-                                /* anchor this dimension where its mean value slack is least:
-                                 * centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi */
-                                double s_c = PYMAX(-glo, ghi);
-                                double s_h = -2.0 * glo;
-                                double s_l = 2.0 * ghi;
-                                if (s_c <= s_h && s_c <= s_l) {
-                                    zf[i] = zc[i];
-                                    gmax[i] = s_c;
-                                } else if (s_h <= s_l) {
-                                    zf[i] = zhi[i];
-                                    gmax[i] = s_h;
-                                } else {
-                                    zf[i] = zlo[i];
-                                    gmax[i] = s_l;
-                                }
-                                slack += gmax[i];
+                                zf[i] = zlo[i];
+                                gmax[i] = s_l;
                             }
+                            slack += gmax[i];
                         }
-                        for (int64_t i = 0; i < ndim; i++) {
-                            double a0 = fabs(A.v[i + 1][0]), a1 = fabs(A.v[i + 1][1]);
-                            double w = PYMAX(a0, a1);
-                            if (w > best_w && zhi[i] > zlo[i]) {
-                                best_w = w;
-                                split_dim = i;
-                            }
-                        }
-                        /* the candidate at the anchor point, on the branch of the centre (within
-                         * 90 deg of the centre's direction, certified above) */
-                        double af = point_candidate(zf, kq, jp[q], br, phi, gx, gy, md, sp);
-                        if (!isfinite(af)) {
-                            good = 0;
-                            break;
-                        }
-                        double vf = sign * (th_c + k_wrap(af - th_c));
-                        double ubq = PYMIN(A.v[0][1], vf + slack);
-                        /* one free dimension: bound it from both of its faces, with the exact
-                         * values there and the derivative interval [-qn, pn] (two lines) */
-                        int nfree = 0;
-                        int64_t ifree = -1;
-                        int any_mono = 0;
-                        for (int64_t i = 0; i < ndim; i++) {
-                            if (!(A.v[i + 1][0] > 0.0 || A.v[i + 1][1] < 0.0) && zhi[i] > zlo[i]) {
-                                nfree += 1;
-                                ifree = i;
-                            }
-                            any_mono |= mono[i];
-                        }
-                        if (nj == 1 && any_mono) {
-                            reduce = 1;  /* the one candidate bounds f and is monotone there */
-                            rk = kq;
-                            rp = jp[q];
-                        }
-                        if (nfree == 1) {
-                            memcpy(zf2, zf, sizeof(double) * ndim);
-                            zf2[ifree] = zlo[ifree];
-                            double am = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, md, sp);
-                            zf2[ifree] = zhi[ifree];
-                            double ap = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, md, sp);
-                            if (isfinite(am) && isfinite(ap)) {
-                                double va = sign * (th_c + k_wrap(am - th_c));
-                                double vb = sign * (th_c + k_wrap(ap - th_c));
-                                double pn = PYMAX(A.v[ifree + 1][1], 0.0);   /* f' <= pn (per unit u) */
-                                double qn = PYMAX(-A.v[ifree + 1][0], 0.0);  /* f' >= -qn */
-                                double us;
-                                if (pn + qn > 0.0)
-                                    us = (vb - va + qn - pn) / (pn + qn);
-                                else
-                                    us = 0.0;
-                                double two;
-                                if (us >= 1.0)
-                                    two = va + 2.0 * pn;
-                                else if (us <= -1.0)
-                                    two = vb + 2.0 * qn;
-                                else
-                                    two = va + pn * (us + 1.0);
-                                double mab = PYMAX(va, vb);
-                                two = PYMAX(two, mab);
-                                ubq = PYMIN(ubq, two);
-                            }
-                        }
-                        if (ubq > ub)
-                            ub = ubq;
-                        /* the exact edge at the face point improves the lower bound; with one
-                         * candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L */
-                        if (nj == 1 && !(vf > L))
-                            continue;
-                        point_cone(zf, phi, gx, gy, md, sp, pc);
-                        if (pc[6] == K_SPLIT) {
-                            stats[0] += boxes;
-                            *bound = pc[6];
-                            return R_UNCERTIFIED;
-                        }
-                        if (pc[6] != K_OK) {
-                            stats[0] += boxes;
-                            *bound = pc[6];
-                            return R_EMPTY;
-                        }
-                        double lf = ref + k_wrap(pc[0] - ref);
-                        double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
-                        if (sign * ef > L)
-                            L = sign * ef;
                     }
-                    if (!good || ub < -1e299)
-                        ub = 1e300;
+                    for (int64_t i = 0; i < ndim; i++) {
+                        double a0 = fabs(A.v[i + 1][0]), a1 = fabs(A.v[i + 1][1]);
+                        double w = PYMAX(a0, a1);
+                        if (w > best_w && zhi[i] > zlo[i]) {
+                            best_w = w;
+                            split_dim = i;
+                        }
+                    }
+                    /* the candidate at the anchor point, on the branch of the centre (within
+                     * 90 deg of the centre's direction, certified above) */
+                    double af = point_candidate(zf, kq, jp[q], br, phi, gx, gy, md, sp);
+                    if (!isfinite(af)) {
+                        good = 0;
+                        break;
+                    }
+                    double vf = sign * (th_c + k_wrap(af - th_c));
+                    double ubq = PYMIN(A.v[0][1], vf + slack);
+                    /* one free dimension: bound it from both of its faces, with the exact
+                     * values there and the derivative interval [-qn, pn] (two lines) */
+                    int nfree = 0;
+                    int64_t ifree = -1;
+                    int any_mono = 0;
+                    for (int64_t i = 0; i < ndim; i++) {
+                        if (!(A.v[i + 1][0] > 0.0 || A.v[i + 1][1] < 0.0) && zhi[i] > zlo[i]) {
+                            nfree += 1;
+                            ifree = i;
+                        }
+                        any_mono |= mono[i];
+                    }
+                    if (nj == 1 && any_mono) {
+                        reduce = 1;  /* the one candidate bounds f and is monotone there */
+                        rk = kq;
+                        rp = jp[q];
+                    }
+                    if (nfree == 1) {
+                        memcpy(zf2, zf, sizeof(double) * ndim);
+                        zf2[ifree] = zlo[ifree];
+                        double am = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, md, sp);
+                        zf2[ifree] = zhi[ifree];
+                        double ap = point_candidate(zf2, kq, jp[q], br, phi, gx, gy, md, sp);
+                        if (isfinite(am) && isfinite(ap)) {
+                            double va = sign * (th_c + k_wrap(am - th_c));
+                            double vb = sign * (th_c + k_wrap(ap - th_c));
+                            double pn = PYMAX(A.v[ifree + 1][1], 0.0);   /* f' <= pn (per unit u) */
+                            double qn = PYMAX(-A.v[ifree + 1][0], 0.0);  /* f' >= -qn */
+                            double us;
+                            if (pn + qn > 0.0)
+                                us = (vb - va + qn - pn) / (pn + qn);
+                            else
+                                us = 0.0;
+                            double two;
+                            if (us >= 1.0)
+                                two = va + 2.0 * pn;
+                            else if (us <= -1.0)
+                                two = vb + 2.0 * qn;
+                            else
+                                two = va + pn * (us + 1.0);
+                            double mab = PYMAX(va, vb);
+                            two = PYMAX(two, mab);
+                            ubq = PYMIN(ubq, two);
+                        }
+                    }
+                    if (ubq > ub)
+                        ub = ubq;
+                    /* the exact edge at the face point improves the lower bound; with one
+                     * candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L */
+                    if (nj == 1 && !(vf > L))
+                        continue;
+                    /* a box vertex: its cone is a vertex cone, its edge already in L */
+                    int at_vertex = 1;
+                    for (int64_t i = 0; i < ndim; i++) {
+                        if (fabs(zf[i]) != 1.0)
+                            at_vertex = 0;
+                    }
+                    if (at_vertex)
+                        continue;
+                    point_cone(zf, phi, gx, gy, md, sp, pc);
+                    if (pc[6] == K_SPLIT) {
+                        stats[0] += boxes;
+                        *bound = pc[6];
+                        return R_UNCERTIFIED;
+                    }
+                    if (pc[6] != K_OK) {
+                        stats[0] += boxes;
+                        *bound = pc[6];
+                        return R_EMPTY;
+                    }
+                    double lf = ref + k_wrap(pc[0] - ref);
+                    double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
+                    if (sign * ef > L)
+                        L = sign * ef;
                 }
+                if (!good || ub < -1e299)
+                    ub = 1e300;
             }
         }
         /* the first box neither prunes nor reduces: a better incumbent (sound.py) */
@@ -2256,6 +2275,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             }
             pink[top] = rk;
             pinp[top] = rp;
+            pine[top] = e_a;
             top += 1;
             continue;
         }
@@ -2288,6 +2308,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         pinp[top] = pp;
         pink[top + 1] = pk;
         pinp[top + 1] = pp;
+        pine[top] = e_a;
+        pine[top + 1] = e_a;
         top += 2;
     }
     stats[0] += boxes;
@@ -2342,8 +2364,9 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
     /* the box stack of edge_bound: (budget + 2, ndim) lower and upper corners, and per box the
      * candidate a monotone reduction pinned */
     int64_t rows = sp->budget + 2;
-    /* one allocation: the corners (rows, ndim) x 2, the pinned candidates' psi and kind (rows) */
-    double *blo = malloc(sizeof(double) * (size_t)(rows * ndim * 2 + rows)
+    /* one allocation: the corners (rows, ndim) x 2, the pinned candidates' psi, branch anchor
+     * and kind (rows) */
+    double *blo = malloc(sizeof(double) * (size_t)(rows * ndim * 2 + 2 * rows)
                          + sizeof(int64_t) * (size_t)rows);
     if (blo == NULL) {
         out[0] = NAN;
@@ -2354,12 +2377,13 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
     }
     double *bhi = blo + rows * ndim;
     double *pin_p = bhi + rows * ndim;
-    int64_t *pin_k = (int64_t *)(pin_p + rows);
+    double *pin_e = pin_p + rows;
+    int64_t *pin_k = (int64_t *)(pin_e + rows);
     double u0, u1;
     root_cache root;
     root.valid = 0;
     int code = edge_bound(0, ref, L0, phi, gx, gy, md, sp, fv0, n, stats, blo, bhi, pin_k, pin_p,
-                          &root, &u0);
+                          pin_e, &root, &u0);
     if (code != R_OK) {
         free(blo);
         out[0] = NAN;
@@ -2368,7 +2392,7 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
         return code;
     }
     code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, pin_k, pin_p,
-                      &root, &u1);
+                      pin_e, &root, &u1);
     free(blo);
     if (code != R_OK) {
         out[0] = NAN;
