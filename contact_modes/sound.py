@@ -399,9 +399,18 @@ def psi_W(M, cp, sp, ik, flag):
     """Arc point at fixed psi (t = s (cos psi, sin psi), MECHANICS 3): W_x, W_y, W_m."""
     it1 = M[S_IF]
     it3 = d_scale(it1, ik)
-    ux = d_add(d_scale(M[S_W1], cp), d_scale(M[S_W2], sp))
-    uy = d_add(d_scale(M[S_W1 + 1], cp), d_scale(M[S_W2 + 1], sp))
-    um = d_add(d_scale(M[S_W1 + 2], cp), d_scale(M[S_W2 + 2], sp))
+    if cp == 1.0 and sp == 0.0:  # the arc ends: u is a ray's wrench
+        ux = M[S_W1]
+        uy = M[S_W1 + 1]
+        um = M[S_W1 + 2]
+    elif cp == 0.0 and sp == 1.0:
+        ux = M[S_W2]
+        uy = M[S_W2 + 1]
+        um = M[S_W2 + 2]
+    else:
+        ux = d_add(d_scale(M[S_W1], cp), d_scale(M[S_W2], sp))
+        uy = d_add(d_scale(M[S_W1 + 1], cp), d_scale(M[S_W2 + 1], sp))
+        um = d_add(d_scale(M[S_W1 + 2], cp), d_scale(M[S_W2 + 2], sp))
     q = d_add(d_mul(d_add(d_sq(ux), d_sq(uy)), it1), d_mul(d_sq(um), it3))
     b = d_add(d_mul(d_mul(uy, M[S_G + 1]), it1), d_mul(d_mul(um, M[S_G + 2]), it3))
     cc = _gravity_c(M, ik, flag)

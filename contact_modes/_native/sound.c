@@ -86,7 +86,8 @@
  * it3 = d_scale(M[S_IF], 1 / kappa^2) and c = _gravity_c(M). */
 #define S_IT3 16
 #define S_CC 17
-#define NSLOT_ALL 18
+#define S_KF 18    /* kf of psi_W: d_scale(d_recip(d_sqrt(M[S_IF])), sqrt(1 / ik)) */
+#define NSLOT_ALL 19
 
 #define SB_PI 3.141592653589793  /* math.pi */
 
@@ -456,7 +457,7 @@ static void _gravity_c(const dual *M, double ik, int n, dual *restrict out)
 }
 
 /* All model quantities over the sub-box [zlo, zhi]: M (NSLOT_ALL duals of n = D + 2 rows: the
- * NSLOT of sound.py and the derived S_IT3, S_CC). */
+ * NSLOT of sound.py and the derived S_IT3, S_CC, S_KF). */
 static void model(double phi, double gx, double gy, const k_mode *md, const k_sound *sp,
                   const double *zlo, const double *zhi, int *flag, dual *M)
 {
@@ -610,6 +611,15 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
     /* the derived slots (see S_IT3) */
     d_scale(&M[S_IF], ik, n, &M[S_IT3]);
     _gravity_c(M, ik, n, &M[S_CC]);
+    {
+        /* psi_W sets its flag here exactly when !(M[S_IF] lower > 0) (d_sqrt; d_recip of a
+         * positive square root never flags), and then discards the values */
+        int fk = 0;
+        dual t1, t2;
+        d_sqrt(&M[S_IF], n, &fk, &t1);
+        d_recip(&t1, n, &fk, &t2);
+        d_scale(&t2, sqrt(1.0 / ik), n, &M[S_KF]);
+    }
 }
 
 /* Intersect row i of dual d with [lo, hi] (sound.py _meet_row). */
@@ -694,29 +704,44 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
 {
     const dual *it1 = &M[S_IF];
     const dual *it3 = &M[S_IT3];  /* d_scale(it1, ik) */
-    dual ux, uy, um, q, b, disc, sv, t1, t2, t3;
-    /* ux = d_add(d_scale(M[S_W1], cp), d_scale(M[S_W2], sp)); uy, um likewise */
-    d_scale(&M[S_W1], cp, n, &t1);
-    d_scale(&M[S_W2], sp, n, &t2);
-    d_add(&t1, &t2, n, &ux);
-    d_scale(&M[S_W1 + 1], cp, n, &t1);
-    d_scale(&M[S_W2 + 1], sp, n, &t2);
-    d_add(&t1, &t2, n, &uy);
-    d_scale(&M[S_W1 + 2], cp, n, &t1);
-    d_scale(&M[S_W2 + 2], sp, n, &t2);
-    d_add(&t1, &t2, n, &um);
+    dual uxb, uyb, umb, q, b, disc, sv, t1, t2, t3;
+    const dual *pux, *puy, *pum;
+    if (cp == 1.0 && sp == 0.0) {  /* the arc ends: u is a ray's wrench (sound.py) */
+        pux = &M[S_W1];
+        puy = &M[S_W1 + 1];
+        pum = &M[S_W1 + 2];
+    } else if (cp == 0.0 && sp == 1.0) {
+        pux = &M[S_W2];
+        puy = &M[S_W2 + 1];
+        pum = &M[S_W2 + 2];
+    } else {
+        /* ux = d_add(d_scale(M[S_W1], cp), d_scale(M[S_W2], sp)); uy, um likewise */
+        d_scale(&M[S_W1], cp, n, &t1);
+        d_scale(&M[S_W2], sp, n, &t2);
+        d_add(&t1, &t2, n, &uxb);
+        d_scale(&M[S_W1 + 1], cp, n, &t1);
+        d_scale(&M[S_W2 + 1], sp, n, &t2);
+        d_add(&t1, &t2, n, &uyb);
+        d_scale(&M[S_W1 + 2], cp, n, &t1);
+        d_scale(&M[S_W2 + 2], sp, n, &t2);
+        d_add(&t1, &t2, n, &umb);
+        pux = &uxb;
+        puy = &uyb;
+        pum = &umb;
+    }
+    const dual *ux = pux, *uy = puy, *um = pum;
     /* q = d_add(d_mul(d_add(d_sq(ux), d_sq(uy)), it1), d_mul(d_sq(um), it3)) */
-    d_sq(&ux, n, &t1);
-    d_sq(&uy, n, &t2);
+    d_sq(ux, n, &t1);
+    d_sq(uy, n, &t2);
     d_add(&t1, &t2, n, &t1);
     d_mul(&t1, it1, n, &t3);
-    d_sq(&um, n, &t1);
+    d_sq(um, n, &t1);
     d_mul(&t1, it3, n, &t2);
     d_add(&t3, &t2, n, &q);
     /* b = d_add(d_mul(d_mul(uy, M[S_G + 1]), it1), d_mul(d_mul(um, M[S_G + 2]), it3)) */
-    d_mul(&uy, &M[S_G + 1], n, &t1);
+    d_mul(uy, &M[S_G + 1], n, &t1);
     d_mul(&t1, it1, n, &t2);
-    d_mul(&um, &M[S_G + 2], n, &t1);
+    d_mul(um, &M[S_G + 2], n, &t1);
     d_mul(&t1, it3, n, &t3);
     d_add(&t2, &t3, n, &b);
     const dual *cc = &M[S_CC];  /* _gravity_c(M, ik, flag) */
@@ -732,22 +757,22 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
     d_sqrt(&disc, n, flag, &t2);
     d_add(&b, &t2, n, &t2);
     d_div(&t1, &t2, n, flag, &sv);
-    d_mul(&sv, &ux, n, wx);
+    d_mul(&sv, ux, n, wx);
     /* wy = d_add(M[S_G + 1], d_mul(sv, uy)); wm = d_add(M[S_G + 2], d_mul(sv, um)) */
-    d_mul(&sv, &uy, n, &t1);
+    d_mul(&sv, uy, n, &t1);
     d_add(&M[S_G + 1], &t1, n, wy);
-    d_mul(&sv, &um, n, &t1);
+    d_mul(&sv, um, n, &t1);
     d_add(&M[S_G + 2], &t1, n, wm);
-    if (*flag != 0 || !(um.v[0][0] > 0.0 || um.v[0][1] < 0.0))
+    if (*flag != 0 || !(um->v[0][0] > 0.0 || um->v[0][1] < 0.0))
         return;
     /* Conditioning: the limit surface is flat in the moment (tau3 << tau1), so W_m is nearly
      * pinned, W_m = +-kappa F sqrt(1 - |W_xy|^2 / F^2), while G_m and s u_m cancel. One round of
      * the equivalent forms, each a valid enclosure of the same function, met (intersected). */
-    dual kf, ratio, r, s2;
-    /* kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik)) */
-    d_sqrt(it1, n, flag, &t1);
-    d_recip(&t1, n, flag, &t2);
-    d_scale(&t2, sqrt(1.0 / ik), n, &kf);
+    dual ratio, r, s2;
+    /* kf = d_scale(d_recip(d_sqrt(it1, flag), flag), math.sqrt(1.0 / ik)), once per model */
+    if (!(it1->v[0][0] > 0.0))
+        *flag = 1;
+    const dual *kfp = &M[S_KF];
     int f2 = 0;
     /* ratio = d_addc(d_scale(d_mul(d_add(d_sq(wx), d_sq(wy)), it1), -1.0), 1.0) */
     d_sq(wx, n, &t1);
@@ -759,7 +784,7 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
     if (wm->v[0][0] > 0.0 || wm->v[0][1] < 0.0) {
         /* r = d_mul(kf, d_sqrt(ratio, f2)) */
         d_sqrt(&ratio, n, &f2, &t1);
-        d_mul(&kf, &t1, n, &r);
+        d_mul(kfp, &t1, n, &r);
         if (f2 == 0) {
             /* wm = d_meet(wm, r if wm[0, 0] > 0.0 else d_scale(r, -1.0)) */
             if (wm->v[0][0] > 0.0) {
@@ -772,22 +797,22 @@ static void psi_W(const dual *M, double cp, double sp, double ik, int n, int *fl
     }
     /* s2 = d_div(d_sub(wm, M[S_G + 2]), um, f2) */
     d_sub(wm, &M[S_G + 2], n, &t1);
-    d_div(&t1, &um, n, &f2, &s2);
+    d_div(&t1, um, n, &f2, &s2);
     if (f2 == 0) {
         d_meet(&sv, &s2, n, &sv);
         /* wx = d_meet(wx, d_mul(sv, ux)) */
-        d_mul(&sv, &ux, n, &t1);
+        d_mul(&sv, ux, n, &t1);
         d_meet(wx, &t1, n, wx);
         /* wy = d_meet(wy, d_add(M[S_G + 1], d_mul(sv, uy))) */
-        d_mul(&sv, &uy, n, &t1);
+        d_mul(&sv, uy, n, &t1);
         d_add(&M[S_G + 1], &t1, n, &t1);
         d_meet(wy, &t1, n, wy);
         /* wm = d_meet(wm, d_add(M[S_G + 2], d_mul(sv, um))) */
-        d_mul(&sv, &um, n, &t1);
+        d_mul(&sv, um, n, &t1);
         d_add(&M[S_G + 2], &t1, n, &t1);
         d_meet(wm, &t1, n, wm);
     }
-    _implicit_rows(M, &ux, &uy, &um, &sv, wx, wy, wm, ik, n);
+    _implicit_rows(M, ux, uy, um, &sv, wx, wy, wm, ik, n);
 }
 
 /* Arc point at fixed psi: d' = tau1 d (x, y) and the admissibility g = omega W_m
