@@ -304,8 +304,11 @@ def _cross_m(rx, ry, fx, fy):
 
 
 def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-          base0, bdim, bhw, nv, ns, zlo, zhi, flag):
-    """All model quantities over the sub-box [zlo, zhi]: array (NSLOT, D + 1, 2)."""
+          base0, bdim, bhw, nv, ns, zlo, zhi, flag, vt):
+    """All model quantities over the sub-box [zlo, zhi]: array (NSLOT, D + 1, 2).
+
+    vt False leaves the two sliding contacts' tangential velocities (S_VT) at zero: only the
+    topology certificate reads them, and a face that carries an end candidate skips it."""
     n = zlo.shape[0] + 2
     M = np.zeros((NSLOT, n, 2))
     c = math.cos(phi)
@@ -378,6 +381,8 @@ def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fi
     vy = d_mul(d_sub(d_mul(n1x, rhs2), d_mul(rhs1, n2x)), idet)
     M[S_E] = vx
     M[S_E + 1] = vy
+    if not vt:
+        return M
     # tangential velocities of the contact points, times the declared slide sign
     v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega))),
                d_mul(t1y, d_add(vy, d_scale(r1x, omega))))
@@ -1276,10 +1281,11 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         bdimm[k] = -1
                 M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
                           fingers, base0m, bdimm, bhw, nv, ns, zlo[fmap[:nl]], zhi[fmap[:nl]],
-                          flag)
+                          flag, pk < 0 or pk == C_ROOT)
             else:
                 M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                          fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag)
+                          fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag,
+                          pk < 0 or pk == C_ROOT)
             stats[1] += 1
             WC = WCf[:, :nl + 2]
             RC = RCf[:, :nl + 2]

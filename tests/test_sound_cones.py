@@ -337,9 +337,9 @@ def test_a_faces_compact_duals_are_the_rows_of_the_full_ones(s2, deg):
                 bdimm[k] = -1
     flag = np.zeros(1, dtype=np.int64)
     Mf = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-                  base0, bdim, bhw, nv, ns, zlo, zhi, flag)
+                  base0, bdim, bhw, nv, ns, zlo, zhi, flag, True)
     Mc = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-                  base0m, bdimm, bhw, nv, ns, zlo[free], zhi[free], flag)
+                  base0m, bdimm, bhw, nv, ns, zlo[free], zhi[free], flag, True)
     assert flag[0] == 0
     assert Mf.shape[1] == 7 and Mc.shape[1] == 5  # value, 5 or 3 derivative rows, centre
     rows_f = np.r_[0, free + 1, 6]

@@ -459,7 +459,7 @@ static void _gravity_c(const dual *M, double ik, int n, dual *restrict out)
 /* All model quantities over the sub-box [zlo, zhi]: M (NSLOT_ALL duals of n = D + 2 rows: the
  * NSLOT of sound.py and the derived S_IT3, S_CC, S_KF). */
 static void model(double phi, double gx, double gy, const k_mode *md, const k_sound *sp,
-                  const double *zlo, const double *zhi, int *flag, dual *M)
+                  const double *zlo, const double *zhi, int *flag, int vt, dual *M)
 {
     int n = (int)sp->ndim + 2;
     double omega = md->omega;
@@ -588,25 +588,32 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
         d_mul(&rhs1, &n2x, n, &t2);
         d_sub(&t1, &t2, n, &t3);
         d_mul(&t3, &idet, n, vy);
-        /* tangential velocities of the contact points, times the declared slide sign */
-        /* v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega))),
-         *            d_mul(t1y, d_add(vy, d_scale(r1x, omega)))) */
-        d_scale(&r1y, omega, n, &t1);
-        d_sub(vx, &t1, n, &t1);
-        d_mul(t1x, &t1, n, &t2);
-        d_scale(&r1x, omega, n, &t1);
-        d_add(vy, &t1, n, &t1);
-        d_mul(&t1y, &t1, n, &t3);
-        d_add(&t2, &t3, n, &v1);
-        d_scale(&r2y, omega, n, &t1);
-        d_sub(vx, &t1, n, &t1);
-        d_mul(t2x, &t1, n, &t2);
-        d_scale(&r2x, omega, n, &t1);
-        d_add(vy, &t1, n, &t1);
-        d_mul(&t2y, &t1, n, &t3);
-        d_add(&t2, &t3, n, &v2);
-        d_scale(&v1, slide[0], n, &M[S_VT]);
-        d_scale(&v2, slide[1], n, &M[S_VT + 1]);
+        /* tangential velocities of the contact points, times the declared slide sign: only
+         * the topology certificate reads them (vt 0: a face with an end candidate; sound.py
+         * returns M there, with these slots zero) */
+        if (!vt) {
+            d_const(0.0, n, &M[S_VT]);
+            d_const(0.0, n, &M[S_VT + 1]);
+        } else {
+            /* v1 = d_add(d_mul(t1x, d_sub(vx, d_scale(r1y, omega))),
+             *            d_mul(t1y, d_add(vy, d_scale(r1x, omega)))) */
+            d_scale(&r1y, omega, n, &t1);
+            d_sub(vx, &t1, n, &t1);
+            d_mul(t1x, &t1, n, &t2);
+            d_scale(&r1x, omega, n, &t1);
+            d_add(vy, &t1, n, &t1);
+            d_mul(&t1y, &t1, n, &t3);
+            d_add(&t2, &t3, n, &v1);
+            d_scale(&r2y, omega, n, &t1);
+            d_sub(vx, &t1, n, &t1);
+            d_mul(t2x, &t1, n, &t2);
+            d_scale(&r2x, omega, n, &t1);
+            d_add(vy, &t1, n, &t1);
+            d_mul(&t2y, &t1, n, &t3);
+            d_add(&t2, &t3, n, &v2);
+            d_scale(&v1, slide[0], n, &M[S_VT]);
+            d_scale(&v2, slide[1], n, &M[S_VT + 1]);
+        }
     }
     /* the derived slots (see S_IT3) */
     d_scale(&M[S_IF], ik, n, &M[S_IT3]);
@@ -2003,9 +2010,9 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     zhim[li] = zhi[fmap[li]];
                 }
                 spm.ndim = nl;
-                model(phi, gx, gy, md, &spm, zlom, zhim, &flag, M);
+                model(phi, gx, gy, md, &spm, zlom, zhim, &flag, pk < 0 || pk == C_ROOT, M);
             } else {
-                model(phi, gx, gy, md, sp, zlo, zhi, &flag, M);
+                model(phi, gx, gy, md, sp, zlo, zhi, &flag, pk < 0 || pk == C_ROOT, M);
             }
             stats[1] += 1;
             /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
