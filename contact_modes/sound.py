@@ -694,6 +694,95 @@ def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, 
     return math.atan2(k * L[3, 1] - wy, k * L[3, 0] - wx)
 
 
+def point_wm(z, kd, ps, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+             fingers, kappa, base0, bdim, bhw, nv, ns, nc):
+    """W_m of the arc point at psi (an arc end, or a fixed psi for kd = C_TAN) at the box point
+    z, in floats: the formulas of point_candidate. NaN if undefined there."""
+    nb = base0.shape[0]
+    p = np.empty(nb)
+    for k in range(nb):
+        p[k] = base0[k] + (bhw[k] * z[bdim[k]] if bdim[k] >= 0 else 0.0)
+    com = np.array([p[2], p[3]])
+    verts = np.empty((nv, 2))
+    for k in range(nv):
+        verts[k, 0] = p[7 + 2 * k]
+        verts[k, 1] = p[8 + 2 * k]
+    smu = np.zeros(max(ns, 1))
+    for k in range(ns):
+        smu[k] = p[7 + 2 * nv + k]
+    cmu = np.zeros(max(nc, 1))
+    for k in range(nc):
+        cmu[k] = p[7 + 2 * nv + ns + k]
+    f = fingers * p[5] * p[6]
+    it1 = 1.0 / (f * f)
+    it3 = it1 / (kappa * kappa)
+    px = gx + p[0]
+    py = gy + p[1]
+    L = np.empty((4, 3))
+    st = K.loads(phi, px, py, omega, kind, ctype, cidx, eidx, along, slide, snormal, com, p[4],
+                 verts, smu, cmu, L)
+    if st != K.OK:
+        return math.nan
+    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
+    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
+    ux = cp * L[1, 0] + sp * L[2, 0]
+    uy = cp * L[1, 1] + sp * L[2, 1]
+    um = cp * L[1, 2] + sp * L[2, 2]
+    q = (ux * ux + uy * uy) * it1 + um * um * it3
+    b = uy * L[0, 1] * it1 + um * L[0, 2] * it3
+    cc = L[0, 1] * L[0, 1] * it1 + L[0, 2] * L[0, 2] * it3 - 1.0
+    if not cc < 0.0:
+        return math.nan
+    sv = -cc / (b + math.sqrt(b * b - q * cc))
+    return L[0, 2] + sv * um
+
+
+def _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt):
+    """Meet W_m's value enclosure, when it contains 0 (the arc point straddles its
+    admissibility switch), with a bound from each side: W_m's exact value at the corner its
+    derivative rows point to, plus the mean value slack of the dimensions whose rows contain 0
+    (anchored at the centre or a face, as the candidates are). wm's rows are over the free
+    dimensions fmap[:nl]; pt holds point_wm's arguments after ps (docs/robust-cones.md,
+    section 3)."""
+    if not (wm[0, 0] <= 0.0 and wm[0, 1] >= 0.0):
+        return
+    ndim = zlo.shape[0]
+    z = np.empty(ndim)
+    for side in range(2):
+        for i in range(ndim):
+            z[i] = 0.5 * (zlo[i] + zhi[i])
+        slk = 0.0
+        for li in range(nl):
+            i = fmap[li]
+            # the rows of W_m for the upper bound, of -W_m for the lower one
+            glo = wm[li + 1, 0] if side == 0 else -wm[li + 1, 1]
+            ghi = wm[li + 1, 1] if side == 0 else -wm[li + 1, 0]
+            if glo > 0.0:
+                z[i] = zhi[i]
+            elif ghi < 0.0:
+                z[i] = zlo[i]
+            else:
+                s_c = max(-glo, ghi)
+                s_h = -2.0 * glo
+                s_l = 2.0 * ghi
+                if s_c <= s_h and s_c <= s_l:
+                    slk += s_c
+                elif s_h <= s_l:
+                    z[i] = zhi[i]
+                    slk += s_h
+                else:
+                    z[i] = zlo[i]
+                    slk += s_l
+        w = point_wm(z, kd, ps, *pt)
+        if not math.isfinite(w):
+            continue
+        if side == 0:
+            if w + slk < wm[0, 1]:
+                wm[0, 1] = w + slk
+        elif w - slk > wm[0, 0]:
+            wm[0, 0] = w - slk
+
+
 def point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
                kappa, base0, bdim, bhw, nv, ns, nc, out):
     """Exact cone at box point z. out (8,) = lo, hi (unwrapped raw), kind_lo, psi_lo, kind_hi,
@@ -844,7 +933,8 @@ def _turn_rows(A, k, M, wx, wy, dx, dy, sign):
     return _tighten(out)
 
 
-def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached):
+def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached, zlo, zhi, fmap,
+               nl, pt):
     """sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
     centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
     valid, and only over the part of the sub-box where the arc point is admissible (it straddles
@@ -887,6 +977,8 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
         wm = WC[5]
     else:
         wx, wy, wm = psi_W(M, cp, sp, ik, flag)
+        if flag[0] == 0:
+            _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt)
     if flag[0] != 0:
         return d_const(0.0, n), 0, -1
     k = d_scale(wm, omega * ik)
@@ -1044,7 +1136,7 @@ def _centre_branch(M):
     return out
 
 
-def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC):
+def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC, zlo, zhi, fmap, nl, pt):
     """Certify over the sub-box that every point's cone is one admissible piece (MECHANICS 5)
     and return (ok, g0_pos, g1_pos, g0_neg, g1_neg, br): end admissibility signs certified, and
     the branch of the W_m = 0 line that can meet the arc (0: none can). Fills the caches WC
@@ -1069,6 +1161,10 @@ def _topology(M, kind, omega, ik, kw, flag, WC, RC, LC):
     WC[5] = wm
     if flag[0] != 0:
         return False, False, False, False, False, 0
+    # the ends' admissibility signs from W_m's value enclosures, met with exact corner values
+    # where they contain 0 (the candidates below reuse these enclosures)
+    _wm_tight(WC[2], C_END0, 0.0, zlo, zhi, fmap, nl, pt)
+    _wm_tight(WC[5], C_END1, 0.0, zlo, zhi, fmap, nl, pt)
     g0 = d_scale(WC[2], omega)
     g1 = d_scale(WC[5], omega)
     g0p = g0[0, 0] > 0.0
@@ -1184,6 +1280,9 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     bdimm = bdim.copy()
     fmap = np.zeros(max(ndim, 1), dtype=np.int64)
     loc = np.zeros(max(ndim, 1), dtype=np.int64)
+    # point_wm's arguments after ps (exact W_m at corners, _wm_tight)
+    pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers, kappa,
+          base0, bdim, bhw, nv, ns, nc)
     # the caches of _topology and a candidate's rows put back to all dimensions, allocated once
     # (a box with nl free dimensions uses the first nl + 2 rows of the caches)
     WCf = np.zeros((6, n, 2))
@@ -1243,6 +1342,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         if shared:
             M = rootM
             nl = ndim
+            for i in range(ndim):
+                fmap[i] = i  # the root box: every dimension free
             WC = WCf[:, :n]
             RC = RCf[:, :n]
             LC = LCf[:, :n]
@@ -1308,7 +1409,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             cmask = 0
             if pk < 0 or pk == C_ROOT:
                 topo_ok, g0p, g1p, g0n, g1n, br = _topology(M, kind, omega, ik, kw, flag, WC,
-                                                            RC, LC)
+                                                            RC, LC, zlo, zhi, fmap, nl, pt)
                 if kind != K.KIND_SLIDE1:
                     cmask = 1 if ((g0p and g1n) or (g0n and g1p)) else 3
             if boxes == 1:
@@ -1383,7 +1484,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 for q in range(nj):
                     kq = jk[q]
                     A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
-                                                 flag, WC, RC, LC, cmask)
+                                                 flag, WC, RC, LC, cmask, zlo, zhi, fmap, nl,
+                                                 pt)
                     if flag[0] != 0:
                         good = False
                         break
@@ -1642,7 +1744,7 @@ def _maybe_jit():
                  "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows",
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
-                 "angle_dual", "point_candidate", "point_cone", "_cand_dir",
+                 "angle_dual", "point_candidate", "point_wm", "_wm_tight", "point_cone", "_cand_dir",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

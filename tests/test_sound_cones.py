@@ -351,11 +351,14 @@ def test_a_faces_compact_duals_are_the_rows_of_the_full_ones(s2, deg):
     assert pc[6] == 0 and int(pc[2]) == SB.C_END0  # the lower edge there: the psi = 0 end
     ik = 1.0 / kappa**2
     outs = []
-    for M in (Mf, Mc):
+    pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers, kappa,
+          base0, bdim, bhw, nv, ns, nc)
+    for M, fmap in ((Mf, np.arange(5)), (Mc, free)):
         n = M.shape[1]
         WC, RC, LC = np.zeros((6, n, 2)), np.zeros((4, n, 2)), np.zeros((3, n, 2))
         A, amode, _ = SB.cand_angle(M, SB.C_END0, pc[3], 1, 0, omega, ik, pc[0], 1.0, flag, WC,
-                                    RC, LC, 0)
+                                    RC, LC, 0, zlo, zhi, np.asarray(fmap, dtype=np.int64),
+                                    len(fmap), pt)
         assert flag[0] == 0 and amode == 0
         outs.append(A)
     np.testing.assert_array_equal(outs[1], outs[0][rows_f])

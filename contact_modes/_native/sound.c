@@ -1151,6 +1151,99 @@ static double point_candidate(const double *z, int64_t kd, double ps, double br,
     return atan2(k * L[3 * 3 + 1] - wy, k * L[3 * 3 + 0] - wx);
 }
 
+/* W_m of the arc point at psi (an arc end, or a fixed psi for kd = C_TAN) at the box point z,
+ * in floats: the formulas of point_candidate. NaN if undefined there (sound.py point_wm). */
+static double point_wm(const double *z, int64_t kd, double ps, double phi, double gx, double gy,
+                       const k_mode *md, const k_sound *sp)
+{
+    point_params pp;
+    _point_params(z, sp, &pp);
+    const double *p = pp.p;
+    double kappa = sp->kappa;
+    double f = sp->fingers * p[5] * p[6];
+    double it1 = 1.0 / (f * f);
+    double it3 = it1 / (kappa * kappa);
+    double px = gx + p[0];
+    double py = gy + p[1];
+    double L[12];
+    int st = k_loads(phi, px, py, md, pp.com, p[4], pp.verts, sp->nv, pp.smu, pp.cmu, L);
+    if (st != K_OK)
+        return NAN;
+    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
+    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
+    double ux = cp * L[1 * 3 + 0] + sn * L[2 * 3 + 0];
+    double uy = cp * L[1 * 3 + 1] + sn * L[2 * 3 + 1];
+    double um = cp * L[1 * 3 + 2] + sn * L[2 * 3 + 2];
+    double q = (ux * ux + uy * uy) * it1 + um * um * it3;
+    double b = uy * L[0 * 3 + 1] * it1 + um * L[0 * 3 + 2] * it3;
+    double cc = L[0 * 3 + 1] * L[0 * 3 + 1] * it1 + L[0 * 3 + 2] * L[0 * 3 + 2] * it3 - 1.0;
+    if (!(cc < 0.0))
+        return NAN;
+    double sv = -cc / (b + sqrt(b * b - q * cc));
+    return L[0 * 3 + 2] + sv * um;
+}
+
+/* What _wm_tight needs besides W_m: the sub-box, its free dimensions (W_m's rows are over
+ * fmap[:nl]) and the point model (sound.py: the tuple pt). */
+typedef struct {
+    const double *zlo, *zhi;
+    const int64_t *fmap;
+    int nl;
+    int64_t ndim;
+    double phi, gx, gy;
+    const k_mode *md;
+    const k_sound *sp;
+} point_ctx;
+
+/* Meet W_m's value enclosure, when it contains 0, with a bound from each side: the exact value
+ * at the corner the derivative rows point to plus the mean value slack (sound.py _wm_tight). */
+static void _wm_tight(dual *wm, int64_t kd, double ps, const point_ctx *px)
+{
+    if (!(wm->v[0][0] <= 0.0 && wm->v[0][1] >= 0.0))
+        return;
+    int64_t ndim = px->ndim;
+    const double *zlo = px->zlo, *zhi = px->zhi;
+    double z[MAX_UNCERTAIN_DIMS];
+    for (int side = 0; side < 2; side++) {
+        for (int64_t i = 0; i < ndim; i++)
+            z[i] = 0.5 * (zlo[i] + zhi[i]);
+        double slk = 0.0;
+        for (int li = 0; li < px->nl; li++) {
+            int64_t i = px->fmap[li];
+            /* the rows of W_m for the upper bound, of -W_m for the lower one */
+            double glo = side == 0 ? wm->v[li + 1][0] : -wm->v[li + 1][1];
+            double ghi = side == 0 ? wm->v[li + 1][1] : -wm->v[li + 1][0];
+            if (glo > 0.0) {
+                z[i] = zhi[i];
+            } else if (ghi < 0.0) {
+                z[i] = zlo[i];
+            } else {
+                double s_c = PYMAX(-glo, ghi);
+                double s_h = -2.0 * glo;
+                double s_l = 2.0 * ghi;
+                if (s_c <= s_h && s_c <= s_l) {
+                    slk += s_c;
+                } else if (s_h <= s_l) {
+                    z[i] = zhi[i];
+                    slk += s_h;
+                } else {
+                    z[i] = zlo[i];
+                    slk += s_l;
+                }
+            }
+        }
+        double w = point_wm(z, kd, ps, px->phi, px->gx, px->gy, px->md, px->sp);
+        if (!isfinite(w))
+            continue;
+        if (side == 0) {
+            if (w + slk < wm->v[0][1])
+                wm->v[0][1] = w + slk;
+        } else if (w - slk > wm->v[0][0]) {
+            wm->v[0][0] = w - slk;
+        }
+    }
+}
+
 /* Exact cone at box point z. out (8) = lo, hi (unwrapped raw), kind_lo, psi_lo, kind_hi, psi_hi,
  * status, unused. Two-piece cones report status SPLIT (not certifiable here). */
 static void point_cone(const double *z, double phi, double gx, double gy, const k_mode *md,
@@ -1386,8 +1479,8 @@ static void _turn_rows(const dual *A, const dual *k, const dual *M, const dual *
 
 static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
                        double ik, double e_a, double sign, int n, int *flag, const dual *WC,
-                       const dual *RC, const dual *LC, int cached, dual *restrict out, int *mode,
-                       int *hint)
+                       const dual *RC, const dual *LC, int cached, const point_ctx *px,
+                       dual *restrict out, int *mode, int *hint)
 {
     *mode = 0;
     *hint = -1;
@@ -1452,6 +1545,8 @@ static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, 
         wm = &WC[5];
     } else {
         psi_W(M, cp, sn, ik, n, flag, &wxb, &wyb, &wmb);
+        if (*flag == 0)
+            _wm_tight(&wmb, kd, ps, px);
         wx = &wxb;
         wy = &wyb;
         wm = &wmb;
@@ -1610,8 +1705,8 @@ static int _centre_branch(const dual *M, int n)
  * branch of the W_m = 0 line that can meet the arc (0: none can). Fills the caches WC (W_x, W_y,
  * W_m at psi = 0 and pi/2) and RC (-W_xy at the two root branches), and LC (ex, ey, delta). */
 static int _topology(const dual *M, int64_t kind, double omega, double ik, int kw, int n,
-                     int *flag, dual *WC, dual *RC, dual *LC, int *g0p_, int *g1p_, int *g0n_,
-                     int *g1n_, int *br_)
+                     int *flag, dual *WC, dual *RC, dual *LC, const point_ctx *px, int *g0p_,
+                     int *g1p_, int *g0n_, int *g1n_, int *br_)
 {
     (void)kw;
     *g0p_ = 0;
@@ -1640,6 +1735,10 @@ static int _topology(const dual *M, int64_t kind, double omega, double ik, int k
     psi_W(M, 0.0, 1.0, ik, n, flag, &WC[3], &WC[4], &WC[5]);
     if (*flag != 0)
         return 0;
+    /* the ends' admissibility signs from W_m's value enclosures, met with exact corner values
+     * where they contain 0 (the candidates reuse these enclosures) */
+    _wm_tight(&WC[2], C_END0, 0.0, px);
+    _wm_tight(&WC[5], C_END1, 0.0, px);
     dual g0, g1;
     d_scale(&WC[2], omega, n, &g0);
     d_scale(&WC[5], omega, n, &g1);
@@ -1906,6 +2005,17 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     spm.bdim = bdimm;
     int64_t fmap[MAX_UNCERTAIN_DIMS], loc[MAX_UNCERTAIN_DIMS];
     double zlom[MAX_UNCERTAIN_DIMS], zhim[MAX_UNCERTAIN_DIMS];
+    point_ctx pctx;  /* sound.py: pt, with the sub-box and its free dimensions */
+    pctx.zlo = zlo;
+    pctx.zhi = zhi;
+    pctx.fmap = fmap;
+    pctx.nl = (int)ndim;
+    pctx.ndim = ndim;
+    pctx.phi = phi;
+    pctx.gx = gx;
+    pctx.gy = gy;
+    pctx.md = md;
+    pctx.sp = sp;
     while (top > 0) {
         top -= 1;
         memcpy(zlo, blo + top * ndim, sizeof(double) * ndim);
@@ -1968,6 +2078,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         if (shared) {
             memcpy(M, root->M, sizeof(M));
             nl = (int)ndim;
+            for (int64_t i = 0; i < ndim; i++)
+                fmap[i] = i;  /* the root box: every dimension free */
             memcpy(WC, root->WC, sizeof(WC));
             memcpy(RC, root->RC, sizeof(RC));
             memcpy(LC, root->LC, sizeof(LC));
@@ -2026,8 +2138,9 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
             cmask = 0;
             if (pk < 0 || pk == C_ROOT) {
-                topo_ok = _topology(M, kind, omega, ik, kw, nl + 2, &flag, WC, RC, LC, &g0p,
-                                    &g1p, &g0n, &g1n, &br);
+                pctx.nl = nl;
+                topo_ok = _topology(M, kind, omega, ik, kw, nl + 2, &flag, WC, RC, LC, &pctx,
+                                    &g0p, &g1p, &g0n, &g1n, &br);
                 if (kind != K_KIND_SLIDE1)
                     cmask = ((g0p && g1n) || (g0n && g1p)) ? 1 : 3;
             }
@@ -2112,8 +2225,9 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                 for (int q = 0; q < nj; q++) {
                     int64_t kq = jk[q];
                     int amode, hint;
+                    pctx.nl = nl;
                     cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, nm, &flag, WC, RC,
-                               LC, cmask, nl < ndim ? &Aout : &A, &amode, &hint);
+                               LC, cmask, &pctx, nl < ndim ? &Aout : &A, &amode, &hint);
                     if (flag != 0) {
                         good = 0;
                         break;
