@@ -625,11 +625,10 @@ def angle_dual(dx, dy, ux, uy, th_a, sign, flag):
 # exact cone at one point, with the kind and arc position of each edge
 # ------------------------------------------------------------------------------------------
 
-def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
-                    snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc):
-    """Direction angle (atan2, rad) of candidate kd at the point z, in floats: the same
-    formulas as the interval model (psi_W's ray quadratic, root_from_line, slide t). NaN if
-    undefined there."""
+def _point_loads(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+                 kappa, base0, bdim, bhw, nv, ns, nc, L):
+    """The model at the box point z, in floats: fills the loads L (4, 3) and returns (kernel
+    status, 1/F^2, 1/F^2/kappa^2, the grasp point, vertices, surface and corner frictions)."""
     nb = base0.shape[0]
     p = np.empty(nb)
     for k in range(nb):
@@ -650,9 +649,37 @@ def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, 
     it3 = it1 / (kappa * kappa)
     px = gx + p[0]
     py = gy + p[1]
-    L = np.empty((4, 3))
     st = K.loads(phi, px, py, omega, kind, ctype, cidx, eidx, along, slide, snormal, com, p[4],
                  verts, smu, cmu, L)
+    return st, it1, it3, px, py, verts, smu, cmu
+
+
+def _point_arc(L, it1, it3, kd, ps):
+    """The arc point at psi (an arc end, or a fixed psi for kd = C_TAN) from the loads, in
+    floats (psi_W's ray quadratic): (defined, W_x, W_y, W_m)."""
+    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
+    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
+    ux = cp * L[1, 0] + sp * L[2, 0]
+    uy = cp * L[1, 1] + sp * L[2, 1]
+    um = cp * L[1, 2] + sp * L[2, 2]
+    q = (ux * ux + uy * uy) * it1 + um * um * it3
+    b = uy * L[0, 1] * it1 + um * L[0, 2] * it3
+    cc = L[0, 1] * L[0, 1] * it1 + L[0, 2] * L[0, 2] * it3 - 1.0
+    if not cc < 0.0:
+        return False, 0.0, 0.0, 0.0
+    sv = -cc / (b + math.sqrt(b * b - q * cc))
+    return True, sv * ux, L[0, 1] + sv * uy, L[0, 2] + sv * um
+
+
+def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                    snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc):
+    """Direction angle (atan2, rad) of candidate kd at the point z, in floats: the same
+    formulas as the interval model (psi_W's ray quadratic, root_from_line, slide t). NaN if
+    undefined there."""
+    L = np.empty((4, 3))
+    st, it1, it3, px, py, verts, smu, cmu = _point_loads(
+        z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers, kappa,
+        base0, bdim, bhw, nv, ns, nc, L)
     if st != K.OK:
         return math.nan
     if kd == C_SLIDE:
@@ -676,20 +703,9 @@ def point_candidate(z, kd, ps, br, phi, gx, gy, omega, kind, ctype, cidx, eidx, 
         wx = mu * ex - delta * ey
         wy = mu * ey + delta * ex
         return math.atan2(-wy, -wx)
-    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
-    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
-    ux = cp * L[1, 0] + sp * L[2, 0]
-    uy = cp * L[1, 1] + sp * L[2, 1]
-    um = cp * L[1, 2] + sp * L[2, 2]
-    q = (ux * ux + uy * uy) * it1 + um * um * it3
-    b = uy * L[0, 1] * it1 + um * L[0, 2] * it3
-    cc = L[0, 1] * L[0, 1] * it1 + L[0, 2] * L[0, 2] * it3 - 1.0
-    if not cc < 0.0:
+    ok, wx, wy, wm = _point_arc(L, it1, it3, kd, ps)
+    if not ok:
         return math.nan
-    sv = -cc / (b + math.sqrt(b * b - q * cc))
-    wx = sv * ux
-    wy = L[0, 1] + sv * uy
-    wm = L[0, 2] + sv * um
     k = wm * omega / (kappa * kappa)
     return math.atan2(k * L[3, 1] - wy, k * L[3, 0] - wx)
 
@@ -698,43 +714,14 @@ def point_wm(z, kd, ps, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slid
              fingers, kappa, base0, bdim, bhw, nv, ns, nc):
     """W_m of the arc point at psi (an arc end, or a fixed psi for kd = C_TAN) at the box point
     z, in floats: the formulas of point_candidate. NaN if undefined there."""
-    nb = base0.shape[0]
-    p = np.empty(nb)
-    for k in range(nb):
-        p[k] = base0[k] + (bhw[k] * z[bdim[k]] if bdim[k] >= 0 else 0.0)
-    com = np.array([p[2], p[3]])
-    verts = np.empty((nv, 2))
-    for k in range(nv):
-        verts[k, 0] = p[7 + 2 * k]
-        verts[k, 1] = p[8 + 2 * k]
-    smu = np.zeros(max(ns, 1))
-    for k in range(ns):
-        smu[k] = p[7 + 2 * nv + k]
-    cmu = np.zeros(max(nc, 1))
-    for k in range(nc):
-        cmu[k] = p[7 + 2 * nv + ns + k]
-    f = fingers * p[5] * p[6]
-    it1 = 1.0 / (f * f)
-    it3 = it1 / (kappa * kappa)
-    px = gx + p[0]
-    py = gy + p[1]
     L = np.empty((4, 3))
-    st = K.loads(phi, px, py, omega, kind, ctype, cidx, eidx, along, slide, snormal, com, p[4],
-                 verts, smu, cmu, L)
+    st, it1, it3, _, _, _, _, _ = _point_loads(
+        z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers, kappa,
+        base0, bdim, bhw, nv, ns, nc, L)
     if st != K.OK:
         return math.nan
-    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
-    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
-    ux = cp * L[1, 0] + sp * L[2, 0]
-    uy = cp * L[1, 1] + sp * L[2, 1]
-    um = cp * L[1, 2] + sp * L[2, 2]
-    q = (ux * ux + uy * uy) * it1 + um * um * it3
-    b = uy * L[0, 1] * it1 + um * L[0, 2] * it3
-    cc = L[0, 1] * L[0, 1] * it1 + L[0, 2] * L[0, 2] * it3 - 1.0
-    if not cc < 0.0:
-        return math.nan
-    sv = -cc / (b + math.sqrt(b * b - q * cc))
-    return L[0, 2] + sv * um
+    ok, _, _, wm = _point_arc(L, it1, it3, kd, ps)
+    return wm if ok else math.nan
 
 
 def _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt):
@@ -1744,7 +1731,8 @@ def _maybe_jit():
                  "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows",
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
-                 "angle_dual", "point_candidate", "point_wm", "_wm_tight", "point_cone", "_cand_dir",
+                 "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
+                 "_wm_tight", "point_cone", "_cand_dir",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

@@ -364,3 +364,52 @@ def test_a_faces_compact_duals_are_the_rows_of_the_full_ones(s2, deg):
     np.testing.assert_array_equal(outs[1], outs[0][rows_f])
     assert np.all(outs[0][[4, 5]] == 0.0)
     assert np.abs(outs[0][1:4]).min() > 1e-4  # a real face: the free rows are not zero
+
+
+# ------------------------------------------------------------------------------------------
+# exact corner bounds of a straddling W_m (docs/robust-cones.md, section 3)
+# ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, lo_deg, hi_deg", [("s1", 60.0, 90.0), ("s2", 70.0, 85.0)])
+def test_corner_bounds_of_a_straddling_wm_enclose_it_and_narrow_it(s1, s2, name, lo_deg, hi_deg):
+    """_wm_tight meets an arc end's W_m enclosure (when it contains 0) with exact corner values
+    plus the mean value slack. Over random sub-boxes and both ends, the result must still hold
+    W_m at 300 random points of the box (point_wm, the same closed form in floats), and in some
+    boxes it must be strictly narrower (the enclosure it is meant to tighten)."""
+    import contact_modes.sound as SB
+
+    scn = {"s1": s1, "s2": s2}[name]
+    orc = SoundOracle(scn, scn.mode)
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal) = orc.vertices._args[:8]
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
+    ik = 1.0 / kappa**2
+    rng = np.random.default_rng(7)
+    gx0, gy0 = scn.grasp.position
+    narrowed = straddled = 0
+    for _ in range(150):
+        phi = r(rng.uniform(lo_deg, hi_deg))
+        gx, gy = gx0 + rng.uniform(-0.002, 0.002), gy0 + rng.uniform(-0.002, 0.002)
+        c = rng.uniform(-1.0, 1.0, ndim)
+        w = rng.choice([0.25, 0.5, 1.0], ndim)
+        zlo, zhi = np.maximum(c - w, -1.0), np.minimum(c + w, 1.0)
+        flag = np.zeros(1, dtype=np.int64)
+        M = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True)
+        pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+              kappa, base0, bdim, bhw, nv, ns, nc)
+        fmap = np.arange(ndim, dtype=np.int64)
+        for cp, sp, kd in ((1.0, 0.0, SB.C_END0), (0.0, 1.0, SB.C_END1)):
+            _, _, wm = SB.psi_W(M, cp, sp, ik, flag)
+            if flag[0] != 0 or not (wm[0, 0] <= 0.0 <= wm[0, 1]):
+                flag[0] = 0
+                continue
+            straddled += 1
+            before = wm[0].copy()
+            SB._wm_tight(wm, kd, 0.0, zlo, zhi, fmap, ndim, pt)
+            assert before[0] <= wm[0, 0] <= wm[0, 1] <= before[1]
+            narrowed += wm[0, 1] - wm[0, 0] < before[1] - before[0]
+            for z in zlo + rng.random((300, ndim)) * (zhi - zlo):
+                v = SB.point_wm(z, kd, 0.0, *pt)
+                if np.isfinite(v):
+                    assert wm[0, 0] - 1e-12 <= v <= wm[0, 1] + 1e-12, (name, z, v, wm[0])
+    assert straddled >= 10 and narrowed >= straddled // 2, (straddled, narrowed)

@@ -1091,22 +1091,55 @@ static void _point_params(const double *z, const k_sound *sp, point_params *pp)
 
 /* Direction angle (atan2, rad) of candidate kd at the point z, in floats: the same formulas as
  * the interval model (psi_W's ray quadratic, root_from_line, slide t). NaN if undefined there. */
+/* The model at the box point z, in floats: the parameters (pp), the loads L (4 x 3), 1/F^2 and
+ * 1/F^2/kappa^2, the grasp point; returns the kernel status (sound.py _point_loads). */
+static int _point_loads(const double *z, double phi, double gx, double gy, const k_mode *md,
+                        const k_sound *sp, point_params *pp, double *L, double *it1, double *it3,
+                        double *px, double *py)
+{
+    _point_params(z, sp, pp);
+    const double *p = pp->p;
+    double kappa = sp->kappa;
+    double f = sp->fingers * p[5] * p[6];
+    *it1 = 1.0 / (f * f);
+    *it3 = *it1 / (kappa * kappa);
+    *px = gx + p[0];
+    *py = gy + p[1];
+    return k_loads(phi, *px, *py, md, pp->com, p[4], pp->verts, sp->nv, pp->smu, pp->cmu, L);
+}
+
+/* The arc point at psi (an arc end, or a fixed psi for kd = C_TAN) from the loads, in floats
+ * (psi_W's ray quadratic): 1 and W_x, W_y, W_m, or 0 where undefined (sound.py _point_arc). */
+static int _point_arc(const double *L, double it1, double it3, int64_t kd, double ps, double *wx,
+                      double *wy, double *wm)
+{
+    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
+    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
+    double ux = cp * L[1 * 3 + 0] + sn * L[2 * 3 + 0];
+    double uy = cp * L[1 * 3 + 1] + sn * L[2 * 3 + 1];
+    double um = cp * L[1 * 3 + 2] + sn * L[2 * 3 + 2];
+    double q = (ux * ux + uy * uy) * it1 + um * um * it3;
+    double b = uy * L[0 * 3 + 1] * it1 + um * L[0 * 3 + 2] * it3;
+    double cc = L[0 * 3 + 1] * L[0 * 3 + 1] * it1 + L[0 * 3 + 2] * L[0 * 3 + 2] * it3 - 1.0;
+    if (!(cc < 0.0))
+        return 0;
+    double sv = -cc / (b + sqrt(b * b - q * cc));
+    *wx = sv * ux;
+    *wy = L[0 * 3 + 1] + sv * uy;
+    *wm = L[0 * 3 + 2] + sv * um;
+    return 1;
+}
+
 static double point_candidate(const double *z, int64_t kd, double ps, double br, double phi,
                               double gx, double gy, const k_mode *md, const k_sound *sp)
 {
     point_params pp;
-    _point_params(z, sp, &pp);
-    const double *p = pp.p;
     double omega = md->omega;
     const double *slide = md->slide;
     double kappa = sp->kappa;
-    double f = sp->fingers * p[5] * p[6];
-    double it1 = 1.0 / (f * f);
-    double it3 = it1 / (kappa * kappa);
-    double px = gx + p[0];
-    double py = gy + p[1];
+    double it1, it3, px, py;
     double L[12];
-    int st = k_loads(phi, px, py, md, pp.com, p[4], pp.verts, sp->nv, pp.smu, pp.cmu, L);
+    int st = _point_loads(z, phi, gx, gy, md, sp, &pp, L, &it1, &it3, &px, &py);
     if (st != K_OK)
         return NAN;
     if (kd == C_SLIDE) {
@@ -1133,20 +1166,9 @@ static double point_candidate(const double *z, int64_t kd, double ps, double br,
         double wy = mu * ey + delta * ex;
         return atan2(-wy, -wx);
     }
-    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
-    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
-    double ux = cp * L[1 * 3 + 0] + sn * L[2 * 3 + 0];
-    double uy = cp * L[1 * 3 + 1] + sn * L[2 * 3 + 1];
-    double um = cp * L[1 * 3 + 2] + sn * L[2 * 3 + 2];
-    double q = (ux * ux + uy * uy) * it1 + um * um * it3;
-    double b = uy * L[0 * 3 + 1] * it1 + um * L[0 * 3 + 2] * it3;
-    double cc = L[0 * 3 + 1] * L[0 * 3 + 1] * it1 + L[0 * 3 + 2] * L[0 * 3 + 2] * it3 - 1.0;
-    if (!(cc < 0.0))
+    double wx, wy, wm;
+    if (!_point_arc(L, it1, it3, kd, ps, &wx, &wy, &wm))
         return NAN;
-    double sv = -cc / (b + sqrt(b * b - q * cc));
-    double wx = sv * ux;
-    double wy = L[0 * 3 + 1] + sv * uy;
-    double wm = L[0 * 3 + 2] + sv * um;
     double k = wm * omega / (kappa * kappa);
     return atan2(k * L[3 * 3 + 1] - wy, k * L[3 * 3 + 0] - wx);
 }
@@ -1157,30 +1179,13 @@ static double point_wm(const double *z, int64_t kd, double ps, double phi, doubl
                        const k_mode *md, const k_sound *sp)
 {
     point_params pp;
-    _point_params(z, sp, &pp);
-    const double *p = pp.p;
-    double kappa = sp->kappa;
-    double f = sp->fingers * p[5] * p[6];
-    double it1 = 1.0 / (f * f);
-    double it3 = it1 / (kappa * kappa);
-    double px = gx + p[0];
-    double py = gy + p[1];
+    double it1, it3, px, py, wx, wy, wm;
     double L[12];
-    int st = k_loads(phi, px, py, md, pp.com, p[4], pp.verts, sp->nv, pp.smu, pp.cmu, L);
-    if (st != K_OK)
+    if (_point_loads(z, phi, gx, gy, md, sp, &pp, L, &it1, &it3, &px, &py) != K_OK)
         return NAN;
-    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
-    double sn = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
-    double ux = cp * L[1 * 3 + 0] + sn * L[2 * 3 + 0];
-    double uy = cp * L[1 * 3 + 1] + sn * L[2 * 3 + 1];
-    double um = cp * L[1 * 3 + 2] + sn * L[2 * 3 + 2];
-    double q = (ux * ux + uy * uy) * it1 + um * um * it3;
-    double b = uy * L[0 * 3 + 1] * it1 + um * L[0 * 3 + 2] * it3;
-    double cc = L[0 * 3 + 1] * L[0 * 3 + 1] * it1 + L[0 * 3 + 2] * L[0 * 3 + 2] * it3 - 1.0;
-    if (!(cc < 0.0))
+    if (!_point_arc(L, it1, it3, kd, ps, &wx, &wy, &wm))
         return NAN;
-    double sv = -cc / (b + sqrt(b * b - q * cc));
-    return L[0 * 3 + 2] + sv * um;
+    return wm;
 }
 
 /* What _wm_tight needs besides W_m: the sub-box, its free dimensions (W_m's rows are over
@@ -1947,6 +1952,15 @@ typedef struct {
     dual WC[6], RC[4], LC[3];
 } root_cache;
 
+/* An evaluated point's cone is split (not certifiable: R_UNCERTIFIED) or empty (R_EMPTY, its
+ * status in *bound); the search ends with its box count. */
+static int _cone_failed(const double *pc, int64_t boxes, int64_t *stats, double *bound)
+{
+    stats[0] += boxes;
+    *bound = pc[6];
+    return pc[6] == K_SPLIT ? R_UNCERTIFIED : R_EMPTY;
+}
+
 static int edge_bound(int side, double ref, double L0, double phi, double gx, double gy,
                       const k_mode *md, const k_sound *sp, const double *fv, int64_t nfv,
                       int64_t *stats, double *blo, double *bhi, int64_t *pin_k, double *pin_p,
@@ -2045,18 +2059,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             if (boxes == 1)
                 memcpy(root->pc, pc, sizeof(pc));
         }
-        if (pk < 0) {
-            if (pc[6] == K_SPLIT) {
-                stats[0] += boxes;
-                *bound = pc[6];
-                return R_UNCERTIFIED;
-            }
-            if (pc[6] != K_OK) {
-                stats[0] += boxes;
-                *bound = pc[6];
-                return R_EMPTY;
-            }
-        }
+        if (pk < 0 && pc[6] != K_OK)
+            return _cone_failed(pc, boxes, stats, bound);
         int64_t split_dim = -1;
         double ub = 1e300;
         int64_t kd = -1;
@@ -2373,16 +2377,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     if (at_vertex)
                         continue;
                     point_cone(zf, phi, gx, gy, md, sp, pc);
-                    if (pc[6] == K_SPLIT) {
-                        stats[0] += boxes;
-                        *bound = pc[6];
-                        return R_UNCERTIFIED;
-                    }
-                    if (pc[6] != K_OK) {
-                        stats[0] += boxes;
-                        *bound = pc[6];
-                        return R_EMPTY;
-                    }
+                    if (pc[6] != K_OK)
+                        return _cone_failed(pc, boxes, stats, bound);
                     double lf = ref + k_wrap(pc[0] - ref);
                     double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
                     if (sign * ef > L)
