@@ -724,6 +724,26 @@ def point_wm(z, kd, ps, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slid
     return wm if ok else math.nan
 
 
+def _anchor(glo, ghi, lo, hi):
+    """Where along one dimension [lo, hi] of a sub-box to evaluate a function to bound it from
+    above, given its derivative interval [glo, ghi] per unit of the local coordinate, and the
+    mean value slack that adds: the face a sign-definite derivative points to (no slack), or else
+    the centre or a face, whichever slack is least (centre max(-glo, ghi), upper face -2 glo,
+    lower face 2 ghi)."""
+    if glo > 0.0:
+        return hi, 0.0
+    if ghi < 0.0:
+        return lo, 0.0
+    s_c = max(-glo, ghi)
+    s_h = -2.0 * glo
+    s_l = 2.0 * ghi
+    if s_c <= s_h and s_c <= s_l:
+        return 0.5 * (lo + hi), s_c
+    if s_h <= s_l:
+        return hi, s_h
+    return lo, s_l
+
+
 def _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt):
     """Meet W_m's value enclosure, when it contains 0 (the arc point straddles its
     admissibility switch), with a bound from each side: W_m's exact value at the corner its
@@ -744,22 +764,8 @@ def _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt):
             # the rows of W_m for the upper bound, of -W_m for the lower one
             glo = wm[li + 1, 0] if side == 0 else -wm[li + 1, 1]
             ghi = wm[li + 1, 1] if side == 0 else -wm[li + 1, 0]
-            if glo > 0.0:
-                z[i] = zhi[i]
-            elif ghi < 0.0:
-                z[i] = zlo[i]
-            else:
-                s_c = max(-glo, ghi)
-                s_h = -2.0 * glo
-                s_l = 2.0 * ghi
-                if s_c <= s_h and s_c <= s_l:
-                    slk += s_c
-                elif s_h <= s_l:
-                    z[i] = zhi[i]
-                    slk += s_h
-                else:
-                    z[i] = zlo[i]
-                    slk += s_l
+            z[i], s = _anchor(glo, ghi, zlo[i], zhi[i])
+            slk += s
         w = point_wm(z, kd, ps, *pt)
         if not math.isfinite(w):
             continue
@@ -1504,28 +1510,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         glo = A[i + 1, 0]
                         ghi = A[i + 1, 1]
                         mono[i] = (glo > 0.0 or ghi < 0.0) and zhi[i] > zlo[i]
-                        if glo > 0.0:
-                            zf[i] = zhi[i]
-                            gmax[i] = 0.0
-                        elif ghi < 0.0:
-                            zf[i] = zlo[i]
-                            gmax[i] = 0.0
-                        else:
-                            # anchor this dimension where its mean value slack is least:
-                            # centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi
-                            s_c = max(-glo, ghi)
-                            s_h = -2.0 * glo
-                            s_l = 2.0 * ghi
-                            if s_c <= s_h and s_c <= s_l:
-                                zf[i] = zc[i]
-                                gmax[i] = s_c
-                            elif s_h <= s_l:
-                                zf[i] = zhi[i]
-                                gmax[i] = s_h
-                            else:
-                                zf[i] = zlo[i]
-                                gmax[i] = s_l
-                            slack += gmax[i]
+                        zf[i], gmax[i] = _anchor(glo, ghi, zlo[i], zhi[i])
+                        slack += gmax[i]
                     for i in range(ndim):
                         w = max(abs(A[i + 1, 0]), abs(A[i + 1, 1]))
                         if w > best_w and zhi[i] > zlo[i]:
@@ -1732,7 +1718,7 @@ def _maybe_jit():
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "_wm_tight", "point_cone", "_cand_dir",
+                 "_anchor", "_wm_tight", "point_cone", "_cand_dir",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

@@ -1200,6 +1200,32 @@ typedef struct {
     const k_sound *sp;
 } point_ctx;
 
+/* Where along one dimension [lo, hi] of a sub-box to evaluate a function to bound it from above,
+ * given its derivative interval [glo, ghi] per unit of the local coordinate; *slack the mean
+ * value slack that adds: the face a sign-definite derivative points to (no slack), or else the
+ * centre or a face, whichever slack is least (sound.py _anchor). */
+static inline double _anchor(double glo, double ghi, double lo, double hi, double *slack)
+{
+    *slack = 0.0;
+    if (glo > 0.0)
+        return hi;
+    if (ghi < 0.0)
+        return lo;
+    double s_c = PYMAX(-glo, ghi);
+    double s_h = -2.0 * glo;
+    double s_l = 2.0 * ghi;
+    if (s_c <= s_h && s_c <= s_l) {
+        *slack = s_c;
+        return 0.5 * (lo + hi);
+    }
+    if (s_h <= s_l) {
+        *slack = s_h;
+        return hi;
+    }
+    *slack = s_l;
+    return lo;
+}
+
 /* Meet W_m's value enclosure, when it contains 0, with a bound from each side: the exact value
  * at the corner the derivative rows point to plus the mean value slack (sound.py _wm_tight). */
 static void _wm_tight(dual *wm, int64_t kd, double ps, const point_ctx *px)
@@ -1218,24 +1244,9 @@ static void _wm_tight(dual *wm, int64_t kd, double ps, const point_ctx *px)
             /* the rows of W_m for the upper bound, of -W_m for the lower one */
             double glo = side == 0 ? wm->v[li + 1][0] : -wm->v[li + 1][1];
             double ghi = side == 0 ? wm->v[li + 1][1] : -wm->v[li + 1][0];
-            if (glo > 0.0) {
-                z[i] = zhi[i];
-            } else if (ghi < 0.0) {
-                z[i] = zlo[i];
-            } else {
-                double s_c = PYMAX(-glo, ghi);
-                double s_h = -2.0 * glo;
-                double s_l = 2.0 * ghi;
-                if (s_c <= s_h && s_c <= s_l) {
-                    slk += s_c;
-                } else if (s_h <= s_l) {
-                    z[i] = zhi[i];
-                    slk += s_h;
-                } else {
-                    z[i] = zlo[i];
-                    slk += s_l;
-                }
-            }
+            double sl;
+            z[i] = _anchor(glo, ghi, zlo[i], zhi[i], &sl);
+            slk += sl;
         }
         double w = point_wm(z, kd, ps, px->phi, px->gx, px->gy, px->md, px->sp);
         if (!isfinite(w))
@@ -2084,6 +2095,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             nl = (int)ndim;
             for (int64_t i = 0; i < ndim; i++)
                 fmap[i] = i;  /* the root box: every dimension free */
+            pctx.nl = nl;
             memcpy(WC, root->WC, sizeof(WC));
             memcpy(RC, root->RC, sizeof(RC));
             memcpy(LC, root->LC, sizeof(LC));
@@ -2108,6 +2120,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     loc[i] = -1;
                 }
             }
+            pctx.nl = nl;
             if (nl < ndim) {
                 for (int64_t k = 0; k < nb; k++) {
                     int64_t j = sp->bdim[k];
@@ -2142,7 +2155,6 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             /* which caches _topology filled: 1 the arc ends, 2 the W_m = 0 line and points */
             cmask = 0;
             if (pk < 0 || pk == C_ROOT) {
-                pctx.nl = nl;
                 topo_ok = _topology(M, kind, omega, ik, kw, nl + 2, &flag, WC, RC, LC, &pctx,
                                     &g0p, &g1p, &g0n, &g1n, &br);
                 if (kind != K_KIND_SLIDE1)
@@ -2229,7 +2241,6 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                 for (int q = 0; q < nj; q++) {
                     int64_t kq = jk[q];
                     int amode, hint;
-                    pctx.nl = nl;
                     cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, nm, &flag, WC, RC,
                                LC, cmask, &pctx, nl < ndim ? &Aout : &A, &amode, &hint);
                     if (flag != 0) {
@@ -2275,30 +2286,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                         double glo = A.v[i + 1][0];
                         double ghi = A.v[i + 1][1];
                         mono[i] = (glo > 0.0 || ghi < 0.0) && zhi[i] > zlo[i];
-                        if (glo > 0.0) {
-                            zf[i] = zhi[i];
-                            gmax[i] = 0.0;
-                        } else if (ghi < 0.0) {
-                            zf[i] = zlo[i];
-                            gmax[i] = 0.0;
-                        } else {
-                            /* anchor this dimension where its mean value slack is least:
-                             * centre max(-glo, ghi), upper face -2 glo, lower face 2 ghi */
-                            double s_c = PYMAX(-glo, ghi);
-                            double s_h = -2.0 * glo;
-                            double s_l = 2.0 * ghi;
-                            if (s_c <= s_h && s_c <= s_l) {
-                                zf[i] = zc[i];
-                                gmax[i] = s_c;
-                            } else if (s_h <= s_l) {
-                                zf[i] = zhi[i];
-                                gmax[i] = s_h;
-                            } else {
-                                zf[i] = zlo[i];
-                                gmax[i] = s_l;
-                            }
-                            slack += gmax[i];
-                        }
+                        zf[i] = _anchor(glo, ghi, zlo[i], zhi[i], &gmax[i]);
+                        slack += gmax[i];
                     }
                     for (int64_t i = 0; i < ndim; i++) {
                         double a0 = fabs(A.v[i + 1][0]), a1 = fabs(A.v[i + 1][1]);
