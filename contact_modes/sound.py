@@ -35,6 +35,11 @@ C_NONE = -1
 R_OK = 0
 R_EMPTY = 1        # an evaluated box point has an empty (or split) cone: the robust cone is empty
 R_UNCERTIFIED = 2  # the search ran out of its box budget: returned empty, to stay sound
+# a face's rotated search (docs/robust-cones.md section 2), values measured on the benchmark
+ROT_MIN_FREE = 3   # free dimensions of a face for it (2-D faces: 12.1 -> 23.9 sub-boxes on S1)
+ROT_BUDGET = 96    # its sub-boxes before it gives up
+ROT_HAND = 16      # the axis boxes it may hand back
+ROT_EXT = 0.25     # the largest half-extent (z units) of a handed-back axis box
 
 # slots of the model array
 S_G = 0      # 0..2 G
@@ -241,9 +246,11 @@ def d_meet(a, b):
 # the model (MECHANICS 3-4) in interval duals over a sub-box
 # ------------------------------------------------------------------------------------------
 
-def _bvar(k, base0, bdim, bhw, zlo, zhi, n):
+def _bvar(k, base0, bdim, bhw, zlo, zhi, n, rot, zc):
     """Base parameter k over the sub-box: nominal + half-width * z of its dimension. Derivatives
-    are with respect to the local coordinates u = (z - centre) / radius in [-1, 1]."""
+    are with respect to the local coordinates u = (z - centre) / radius in [-1, 1]. With a
+    rotation (rot non-empty) the sub-box is the parallelepiped z = zc + rot u, u in [-1, 1]^D
+    (a face's rotated search, docs/robust-cones.md section 2): row l is half-width * rot[j, l]."""
     out = np.zeros((n, 2))
     j = bdim[k]
     if j < 0:
@@ -251,6 +258,18 @@ def _bvar(k, base0, bdim, bhw, zlo, zhi, n):
         out[0, 1] = base0[k]
         out[n - 1, 0] = base0[k]
         out[n - 1, 1] = base0[k]
+    elif rot.shape[0] > 0:
+        c = base0[k] + bhw[k] * zc[j]
+        w = 0.0
+        for li in range(n - 2):
+            g = bhw[k] * rot[j, li]
+            out[li + 1, 0] = g
+            out[li + 1, 1] = g
+            w += abs(g)
+        out[0, 0] = c - w
+        out[0, 1] = c + w
+        out[n - 1, 0] = c
+        out[n - 1, 1] = c
     else:
         out[0, 0] = base0[k] + bhw[k] * zlo[j]
         out[0, 1] = base0[k] + bhw[k] * zhi[j]
@@ -264,24 +283,24 @@ def _bvar(k, base0, bdim, bhw, zlo, zhi, n):
 
 
 def _contact(j, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv, ns, base0, bdim, bhw,
-             zlo, zhi, n, flag):
+             zlo, zhi, n, flag, rot, zc):
     """Duals of the world lever arm r, inward normal n and mu of contact j (see
     _kernel.contact_geometry). Base layout: 0 gx, 1 gy, 2 cx, 3 cy, 4 m, 5 mu_g, 6 N_g,
     7.. vertices (x, y), then surface mus, then corner mus."""
     if ctype[j] == 0:
         k = cidx[j]
-        px = _bvar(7 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
-        py = _bvar(8 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
+        px = _bvar(7 + 2 * k, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+        py = _bvar(8 + 2 * k, base0, bdim, bhw, zlo, zhi, n, rot, zc)
         nx = d_const(snormal[j, 0], n)
         ny = d_const(snormal[j, 1], n)
-        mu = _bvar(7 + 2 * nv + eidx[j], base0, bdim, bhw, zlo, zhi, n)
+        mu = _bvar(7 + 2 * nv + eidx[j], base0, bdim, bhw, zlo, zhi, n, rot, zc)
     else:
         k = cidx[j]
         k2 = (k + 1) % nv
-        ax = _bvar(7 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
-        ay = _bvar(8 + 2 * k, base0, bdim, bhw, zlo, zhi, n)
-        bx = _bvar(7 + 2 * k2, base0, bdim, bhw, zlo, zhi, n)
-        by = _bvar(8 + 2 * k2, base0, bdim, bhw, zlo, zhi, n)
+        ax = _bvar(7 + 2 * k, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+        ay = _bvar(8 + 2 * k, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+        bx = _bvar(7 + 2 * k2, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+        by = _bvar(8 + 2 * k2, base0, bdim, bhw, zlo, zhi, n, rot, zc)
         dx = d_sub(bx, ax)
         dy = d_sub(by, ay)
         il = d_recip(d_sqrt(d_add(d_sq(dx), d_sq(dy)), flag), flag)
@@ -291,7 +310,7 @@ def _contact(j, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv, ns, base0
         py = d_add(ay, d_scale(uy, along[j]))
         nx = d_sub(d_scale(uy, -c), d_scale(ux, s))
         ny = d_sub(d_scale(ux, c), d_scale(uy, s))
-        mu = _bvar(7 + 2 * nv + ns + eidx[j], base0, bdim, bhw, zlo, zhi, n)
+        mu = _bvar(7 + 2 * nv + ns + eidx[j], base0, bdim, bhw, zlo, zhi, n, rot, zc)
     dxp = d_sub(px, gxd)
     dyp = d_sub(py, gyd)
     rx = d_sub(d_scale(dxp, c), d_scale(dyp, s))
@@ -304,8 +323,9 @@ def _cross_m(rx, ry, fx, fy):
 
 
 def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-          base0, bdim, bhw, nv, ns, zlo, zhi, flag, vt):
-    """All model quantities over the sub-box [zlo, zhi]: array (NSLOT, D + 1, 2).
+          base0, bdim, bhw, nv, ns, zlo, zhi, flag, vt, rot, zc):
+    """All model quantities over the sub-box [zlo, zhi] (or the parallelepiped zc + rot u, see
+    _bvar): array (NSLOT, D + 2, 2).
 
     vt False leaves the two sliding contacts' tangential velocities (S_VT) at zero: only the
     topology certificate reads them, and a face that carries an end candidate skips it."""
@@ -313,13 +333,13 @@ def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fi
     M = np.zeros((NSLOT, n, 2))
     c = math.cos(phi)
     s = math.sin(phi)
-    gxd = d_addc(_bvar(0, base0, bdim, bhw, zlo, zhi, n), gx)
-    gyd = d_addc(_bvar(1, base0, bdim, bhw, zlo, zhi, n), gy)
-    cx = _bvar(2, base0, bdim, bhw, zlo, zhi, n)
-    cy = _bvar(3, base0, bdim, bhw, zlo, zhi, n)
-    ms = _bvar(4, base0, bdim, bhw, zlo, zhi, n)
-    mug = _bvar(5, base0, bdim, bhw, zlo, zhi, n)
-    fng = _bvar(6, base0, bdim, bhw, zlo, zhi, n)
+    gxd = d_addc(_bvar(0, base0, bdim, bhw, zlo, zhi, n, rot, zc), gx)
+    gyd = d_addc(_bvar(1, base0, bdim, bhw, zlo, zhi, n, rot, zc), gy)
+    cx = _bvar(2, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+    cy = _bvar(3, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+    ms = _bvar(4, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+    mug = _bvar(5, base0, bdim, bhw, zlo, zhi, n, rot, zc)
+    fng = _bvar(6, base0, bdim, bhw, zlo, zhi, n, rot, zc)
     F = d_scale(d_mul(mug, fng), fingers)
     M[S_IF] = d_recip(d_sq(F), flag)
     rcx = d_sub(d_scale(d_sub(cx, gxd), c), d_scale(d_sub(cy, gyd), s))
@@ -328,7 +348,7 @@ def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fi
     M[S_G + 2] = d_scale(d_mul(wg, rcx), -1.0)
     if kind == K.KIND_STICK or kind == K.KIND_SLIDE1:
         rx, ry, nx, ny, mu = _contact(0, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv,
-                                      ns, base0, bdim, bhw, zlo, zhi, n, flag)
+                                      ns, base0, bdim, bhw, zlo, zhi, n, flag, rot, zc)
         tx = ny
         ty = d_scale(nx, -1.0)
         if kind == K.KIND_STICK:
@@ -355,9 +375,9 @@ def model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fi
         M[S_VT + 1] = d_const(1.0, n)
         return M
     r1x, r1y, n1x, n1y, mu1 = _contact(0, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv,
-                                       ns, base0, bdim, bhw, zlo, zhi, n, flag)
+                                       ns, base0, bdim, bhw, zlo, zhi, n, flag, rot, zc)
     r2x, r2y, n2x, n2y, mu2 = _contact(1, c, s, gxd, gyd, ctype, cidx, eidx, along, snormal, nv,
-                                       ns, base0, bdim, bhw, zlo, zhi, n, flag)
+                                       ns, base0, bdim, bhw, zlo, zhi, n, flag, rot, zc)
     t1x = n1y
     t1y = d_scale(n1x, -1.0)
     t2x = n2y
@@ -751,8 +771,8 @@ def _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt):
     (anchored at the centre or a face, as the candidates are). wm's rows are over the free
     dimensions fmap[:nl]; pt holds point_wm's arguments after ps (docs/robust-cones.md,
     section 3)."""
-    if not (wm[0, 0] <= 0.0 and wm[0, 1] >= 0.0):
-        return
+    if nl < 0 or not (wm[0, 0] <= 0.0 and wm[0, 1] >= 0.0):
+        return  # nl < 0: a rotated sub-box, whose corners are not those of [zlo, zhi]
     ndim = zlo.shape[0]
     z = np.empty(ndim)
     for side in range(2):
@@ -1229,6 +1249,259 @@ def line_search(side, ref, L, fv, nsamp, phi, gx, gy, omega, kind, ctype, cidx, 
     return L
 
 
+def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, omega, kind, ctype,
+              cidx, eidx, along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
+              pt, stats, hlo, hhi):
+    """Bound the candidate pk (arc psi pp, branch pe) over a face [zlo, zhi] with >= 2 free
+    dimensions in coordinates turned to its gradient (docs/robust-cones.md section 2, rotated
+    search of a face).
+
+    A holds the candidate's rows over the face (all dimensions). The face's free dimensions are
+    covered by the parallelepiped y = y0 + Q diag(rad) u, u in [-1, 1]^nl, Q the Householder
+    reflection taking the first axis to the gradient direction (the midpoints of A's rows),
+    rad_l = sum_i |Q_il| r_i; sub-boxes in u are bisected, those whose image's bounding box
+    misses the face are dropped, and each is bounded like a face (the candidate's exact value at
+    the anchor its rows select plus the mean value slack, and the convex bound over the face
+    clipped to the image's bounding box). L (the f-units incumbent, side's sign applied, ref
+    the unwrapping reference) rises only by exact edges at face points. A sub-box whose anchor
+    lies outside the face with a value above L + tol (the face's worst case is on its boundary,
+    and the parallelepiped reaches past it) is split along its longest extent down to ROT_EXT,
+    then handed back as the axis box that bounds its image within the face: hlo, hhi rows
+    0..nh-1. Returns (1 certified / 0 gave up, the largest bound of a pruned sub-box,
+    sub-boxes, nh, L)."""
+    ndim = zlo.shape[0]
+    ik = 1.0 / (kappa * kappa)
+    sign = 1.0 if side == 0 else -1.0
+    fmap = np.zeros(ndim, dtype=np.int64)
+    loc = np.full(ndim, -1, dtype=np.int64)
+    nl = 0
+    for i in range(ndim):
+        if zhi[i] > zlo[i]:
+            fmap[nl] = i
+            loc[i] = nl
+            nl += 1
+    n = nl + 2
+    # the gradient direction in z units (row l is d/du = d/dz * r)
+    r = np.empty(nl)
+    y0 = np.empty(nl)
+    v = np.empty(nl)
+    gn = 0.0
+    for li in range(nl):
+        i = fmap[li]
+        r[li] = 0.5 * (zhi[i] - zlo[i])
+        y0[li] = 0.5 * (zlo[i] + zhi[i])
+        v[li] = 0.5 * (A[i + 1, 0] + A[i + 1, 1]) / r[li]
+        gn += v[li] * v[li]
+    gn = math.sqrt(gn)
+    if not gn > 0.0:
+        return 0, 0.0, 0, 0, L
+    for li in range(nl):
+        v[li] /= gn
+    # Householder: Q = I - 2 h h^T / h^T h, h = v + sgn(v_0) e_0 maps e_0 to -sgn(v_0) v
+    Q = np.zeros((nl, nl))
+    h = v.copy()
+    h[0] += 1.0 if v[0] >= 0.0 else -1.0
+    hh = 0.0
+    for li in range(nl):
+        hh += h[li] * h[li]
+    for a_ in range(nl):
+        for b_ in range(nl):
+            Q[a_, b_] = (1.0 if a_ == b_ else 0.0) - 2.0 * h[a_] * h[b_] / hh
+    rad = np.zeros(nl)
+    for li in range(nl):
+        for m in range(nl):
+            rad[m] += abs(Q[li, m]) * r[li]
+    # the face's pinned dimensions folded into the base values, as edge_bound does
+    nb = base0.shape[0]
+    base0m = base0.copy()
+    bdimm = bdim.copy()
+    for k in range(nb):
+        j = bdim[k]
+        if j < 0:
+            continue
+        if loc[j] >= 0:
+            bdimm[k] = loc[j]
+        else:
+            base0m[k] = base0[k] + bhw[k] * zlo[j]
+            bdimm[k] = -1
+    ulo = np.empty((budget + 2, nl))
+    uhi = np.empty((budget + 2, nl))
+    # the whole parallelepiped reaches past the face, which its first-order bound did not
+    # settle: start from its two halves along the gradient
+    for li in range(nl):
+        ulo[0, li] = -1.0
+        uhi[0, li] = 1.0
+        ulo[1, li] = -1.0
+        uhi[1, li] = 1.0
+    uhi[0, 0] = 0.0
+    ulo[1, 0] = 0.0
+    top = 2
+    rot = np.empty((nl, nl))
+    yc = np.empty(nl)
+    z = np.empty(ndim)
+    dum = np.zeros(nl)
+    flag = np.zeros(1, dtype=np.int64)
+    pc = np.empty(8)
+    WC = np.zeros((6, n, 2))
+    RC = np.zeros((4, n, 2))
+    LC = np.zeros((3, n, 2))
+    U = -1e300
+    boxes = 0
+    nh = 0
+    T = L + tol
+    ext = np.empty(nl)
+    while top > 0:
+        top -= 1
+        boxes += 1
+        if boxes > budget:
+            return 0, 0.0, boxes, 0, L
+        lo = ulo[top].copy()
+        hi = uhi[top].copy()
+        # image: y = y0 + Q diag(rad) (c + diag(w) u'), u' in [-1, 1]
+        miss = False
+        for a_ in range(nl):
+            yc[a_] = y0[a_]
+            ext[a_] = 0.0
+            for m in range(nl):
+                cm = 0.5 * (lo[m] + hi[m])
+                wm_ = 0.5 * (hi[m] - lo[m])
+                yc[a_] += Q[a_, m] * rad[m] * cm
+                rot[a_, m] = Q[a_, m] * rad[m] * wm_
+                ext[a_] += abs(rot[a_, m])
+            i = fmap[a_]
+            if yc[a_] - ext[a_] > zhi[i] or yc[a_] + ext[a_] < zlo[i]:
+                miss = True
+        if miss:
+            continue
+        flag[0] = 0
+        M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+                  base0m, bdimm, bhw, nv, ns, dum, dum, flag, pk == C_ROOT, rot, yc)
+        stats[1] += 1
+        if flag[0] != 0:
+            return 0, 0.0, boxes, 0, L
+        B, amode, hint = cand_angle(M, pk, pp, 1, 0, omega, ik, pe, sign, flag, WC, RC, LC, 0,
+                                    zlo, zhi, fmap, -1, pt)
+        stats[1] += 1
+        if flag[0] != 0 or amode == 2:
+            return 0, 0.0, boxes, 0, L
+        if amode == 1:
+            ub = B[0, 1]
+            split = hint if hint >= 0 else -1
+        else:
+            th_c = sign * B[n - 1, 0]
+            ua = np.empty(nl)
+            slack = 0.0
+            best = -1.0
+            split = -1
+            for m in range(nl):
+                ua[m], g = _anchor(B[m + 1, 0], B[m + 1, 1], lo[m], hi[m])
+                slack += g
+                w = max(abs(B[m + 1, 0]), abs(B[m + 1, 1]))
+                if w > best:
+                    best = w
+                    split = m
+            inside = True
+            for i in range(ndim):
+                z[i] = zlo[i]
+            for a_ in range(nl):
+                ya = y0[a_]
+                for m in range(nl):
+                    ya += Q[a_, m] * rad[m] * ua[m]
+                i = fmap[a_]
+                z[i] = ya
+                if ya < zlo[i] or ya > zhi[i]:
+                    inside = False
+            af = point_candidate(z, pk, pp, 0, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                                 along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns,
+                                 nc)
+            if not math.isfinite(af):
+                return 0, 0.0, boxes, 0, L
+            vf = sign * (th_c + K._wrap(af - th_c))
+            if vf > L:
+                # f <= c: the exact edge at the face point nearest the anchor may raise L
+                for a_ in range(nl):
+                    i = fmap[a_]
+                    z[i] = min(max(z[i], zlo[i]), zhi[i])
+                at_vertex = True
+                for i in range(ndim):
+                    if abs(z[i]) != 1.0:
+                        at_vertex = False
+                if not at_vertex:
+                    point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                               snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+                    if pc[6] != K.OK:
+                        return 0, 0.0, boxes, 0, L
+                    lf = ref + K._wrap(pc[0] - ref)
+                    ef = lf if side == 0 else lf + (pc[1] - pc[0])
+                    if sign * ef > L:
+                        L = sign * ef
+                        T = L + tol
+            if inside and vf > T:
+                return 0, 0.0, boxes, 0, L  # a better incumbent on the face: the axis search finds it
+            ub = min(B[0, 1], vf + slack)
+            if ub > T:
+                # the bound over the part within the face: with d_m = (u_m(z) - ua_m) / w_m,
+                # c(z) <= vf + sum_m max(B_m,lo d_m, B_m,hi d_m), a convex function of z, so its
+                # largest value over the face clipped to the image's bounding box (a superset)
+                # is at one of that box's corners
+                ubc = -1e300
+                for t in range(1 << nl):
+                    val = vf
+                    for m in range(nl):
+                        um = 0.0
+                        for a_ in range(nl):
+                            i = fmap[a_]
+                            if (t >> a_) & 1:
+                                ya = min(zhi[i], yc[a_] + ext[a_])
+                            else:
+                                ya = max(zlo[i], yc[a_] - ext[a_])
+                            um += Q[a_, m] * (ya - y0[a_])
+                        dm = (um / rad[m] - ua[m]) / (0.5 * (hi[m] - lo[m]))
+                        val += max(B[m + 1, 0] * dm, B[m + 1, 1] * dm)
+                    if val > ubc:
+                        ubc = val
+                if ubc < ub:
+                    ub = ubc
+            emax = 0.0
+            for a_ in range(nl):
+                emax = max(emax, ext[a_])
+            if not inside and vf > T and ub > T and emax > ROT_EXT:
+                # split the u dimension of the largest extent: the part near the boundary
+                # shrinks until it can be handed back
+                wbest = -1.0
+                for m in range(nl):
+                    if rad[m] * (hi[m] - lo[m]) > wbest:
+                        wbest = rad[m] * (hi[m] - lo[m])
+                        split = m
+            elif not inside and vf > T and ub > T:
+                if nh >= hlo.shape[0]:
+                    return 0, 0.0, boxes, 0, L
+                for i in range(ndim):
+                    hlo[nh, i] = zlo[i]
+                    hhi[nh, i] = zhi[i]
+                for a_ in range(nl):
+                    i = fmap[a_]
+                    hlo[nh, i] = max(zlo[i], yc[a_] - ext[a_])
+                    hhi[nh, i] = min(zhi[i], yc[a_] + ext[a_])
+                nh += 1
+                continue
+        if ub <= T:
+            if ub > U:
+                U = ub
+            continue
+        if split < 0 or hi[split] - lo[split] < 1e-9 or top + 2 > budget:
+            return 0, 0.0, boxes, 0, L
+        mid = 0.5 * (lo[split] + hi[split])
+        ulo[top] = lo
+        uhi[top] = hi
+        uhi[top, split] = mid
+        ulo[top + 1] = lo
+        uhi[top + 1] = hi
+        ulo[top + 1, split] = mid
+        top += 2
+    return 1, U, boxes, nh, L
+
+
 def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
                slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim, fv, stats,
                rootpc, rootM, rootC, rooti):
@@ -1256,6 +1529,12 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     # per box the unwrapped edge at the centre of the non-face box it came from: a face's
     # candidate is continuous on that box and within 90 deg of its value there (its branch)
     pine = np.zeros(budget + 2)
+    # per box 1 when a rotated search of its face gave up (its sub-faces do not retry)
+    prot = np.zeros(budget + 2, dtype=np.int64)
+    norot = np.zeros((0, 0))
+    hlo = np.empty((ROT_HAND, ndim))
+    hhi = np.empty((ROT_HAND, ndim))
+    Ar = np.zeros((n, 2))
     L = L0
     U = -1e300
     pc = np.empty(8)
@@ -1289,6 +1568,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         pk = pink[top]
         pp = pinp[top]
         pe = pine[top]
+        pr = prot[top]
+        can_rot = False
         reduce = False
         rk = -1
         rp = 0.0
@@ -1375,11 +1656,11 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                         bdimm[k] = -1
                 M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
                           fingers, base0m, bdimm, bhw, nv, ns, zlo[fmap[:nl]], zhi[fmap[:nl]],
-                          flag, pk < 0 or pk == C_ROOT)
+                          flag, pk < 0 or pk == C_ROOT, norot, zc)
             else:
                 M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
                           fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag,
-                          pk < 0 or pk == C_ROOT)
+                          pk < 0 or pk == C_ROOT, norot, zc)
             stats[1] += 1
             WC = WCf[:, :nl + 2]
             RC = RCf[:, :nl + 2]
@@ -1504,6 +1785,10 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             split_dim = hint  # shrink the range of W_m first
                         continue
                     th_c = sign * A[n - 1, 0]  # the candidate's angle at the centre
+                    if pk >= 0 and nl >= ROT_MIN_FREE and pr == 0 and kq != C_ROOT \
+                            and kq != C_SLIDE:
+                        can_rot = True  # an arc point's candidate on a face: rotatable
+                        Ar[:] = A
                     # face point: certified monotone dims at their worst face
                     slack = 0.0
                     for i in range(ndim):
@@ -1608,6 +1893,30 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 U = ub
             stats[2] += 1
             continue
+        if can_rot and not reduce:
+            # a face the first-order bound does not settle: bisect it in coordinates turned to
+            # its gradient (docs/robust-cones.md section 2), else in its own axes
+            rok, ru, rb, nh, lr = _face_rot(Ar, side, ref, L, tol, ROT_BUDGET, pk, pp, e_a, zlo,
+                                            zhi, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                                            along, slide, snormal, fingers, kappa, base0, bdim,
+                                            bhw, nv, ns, nc, pt, stats, hlo, hhi)
+            boxes += rb
+            if lr > L:
+                L = lr
+            if rok == 1 and top + nh <= budget:
+                if ru > U:
+                    U = ru
+                stats[2] += 1
+                for ih in range(nh):  # the parts near the face's boundary, in its own axes
+                    blo[top] = hlo[ih]
+                    bhi[top] = hhi[ih]
+                    pink[top] = pk
+                    pinp[top] = pp
+                    pine[top] = e_a
+                    prot[top] = 1
+                    top += 1
+                continue
+            pr = 1
         if reduce:
             # monotone reduction: f <= c (the one candidate) on the box and c is monotone in the
             # dimensions `mono`, so max f <= max c over the face where they sit at their worst
@@ -1625,6 +1934,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             pink[top] = rk
             pinp[top] = rp
             pine[top] = e_a
+            prot[top] = pr
             top += 1
             continue
         # subdivide
@@ -1653,6 +1963,8 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
         pinp[top + 1] = pp
         pine[top] = e_a
         pine[top + 1] = e_a
+        prot[top] = pr
+        prot[top + 1] = pr
         top += 2
     stats[0] += boxes
     return R_OK, U
@@ -1718,7 +2030,7 @@ def _maybe_jit():
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "_anchor", "_wm_tight", "point_cone", "_cand_dir",
+                 "_anchor", "_wm_tight", "point_cone", "_cand_dir", "_face_rot",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

@@ -36,6 +36,7 @@ from rrt_inhand.formats.scenario import scenario_from_dict
 
 DEG = math.pi / 180.0
 TIGHT = 0.05 * DEG  # the sound cone may be at most this much narrower per edge (issue 11)
+NOROT = np.zeros((0, 0))  # model(): an axis-aligned sub-box (no rotation)
 
 
 def r(deg: float) -> float:
@@ -337,9 +338,10 @@ def test_a_faces_compact_duals_are_the_rows_of_the_full_ones(s2, deg):
                 bdimm[k] = -1
     flag = np.zeros(1, dtype=np.int64)
     Mf = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-                  base0, bdim, bhw, nv, ns, zlo, zhi, flag, True)
+                  base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
     Mc = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-                  base0m, bdimm, bhw, nv, ns, zlo[free], zhi[free], flag, True)
+                  base0m, bdimm, bhw, nv, ns, zlo[free], zhi[free], flag, True, NOROT,
+                  zlo[free])
     assert flag[0] == 0
     assert Mf.shape[1] == 7 and Mc.shape[1] == 5  # value, 5 or 3 derivative rows, centre
     rows_f = np.r_[0, free + 1, 6]
@@ -394,7 +396,7 @@ def test_corner_bounds_of_a_straddling_wm_enclose_it_and_narrow_it(s1, s2, name,
         zlo, zhi = np.maximum(c - w, -1.0), np.minimum(c + w, 1.0)
         flag = np.zeros(1, dtype=np.int64)
         M = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True)
+                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
         pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
               kappa, base0, bdim, bhw, nv, ns, nc)
         fmap = np.arange(ndim, dtype=np.int64)
@@ -413,3 +415,132 @@ def test_corner_bounds_of_a_straddling_wm_enclose_it_and_narrow_it(s1, s2, name,
                 if np.isfinite(v):
                     assert wm[0, 0] - 1e-12 <= v <= wm[0, 1] + 1e-12, (name, z, v, wm[0])
     assert straddled >= 10 and narrowed >= straddled // 2, (straddled, narrowed)
+
+
+# ------------------------------------------------------------------------------------------
+# a face's rotated search (docs/robust-cones.md, section 2, rotated search of a face)
+# ------------------------------------------------------------------------------------------
+
+def _s2_face(s2):
+    """S2's arguments and the face of its costly 80-85 deg sub-boxes: grasp x, y and vertex 1 x
+    free, CoM x at its lower and CoM y at its upper bound, folded into the base values."""
+    orc = SoundOracle(s2, s2.mode)
+    args = orc.vertices._args[:8]
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
+    assert ndim == 5
+    zlo = np.array([-1.0, -1.0, -1.0, -1.0, 1.0])
+    zhi = np.array([1.0, 1.0, 1.0, -1.0, 1.0])
+    base0m, bdimm = base0.copy(), bdim.copy()
+    for k in range(base0.shape[0]):
+        j = int(bdim[k])
+        if j >= 3:
+            base0m[k] = base0[k] + bhw[k] * zlo[j]
+            bdimm[k] = -1
+    return args, (fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim), zlo, zhi, base0m, bdimm
+
+
+def test_a_rotated_sub_box_encloses_the_model_over_its_parallelepiped(s2):
+    """model() over a parallelepiped z = zc + rot u, u in [-1, 1]^3 (the sub-boxes of a face's
+    rotated search): at 40 random u in each of 6 random parallelepipeds, the model at the point
+    (a zero-width box) lies in every slot's value enclosure, and its central difference along
+    u_l in row l (the forward-mode rows are the derivatives along the rotated axes)."""
+    import contact_modes.sound as SB
+
+    args, extra, _, _, base0m, bdimm = _s2_face(s2)
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = extra
+    rng = np.random.default_rng(3)
+    gx0, gy0 = s2.grasp.position
+    checked = 0
+    for _ in range(6):
+        phi = r(rng.uniform(75.0, 85.0))
+        gx, gy = gx0 + rng.uniform(-0.002, 0.002), gy0 + rng.uniform(-0.002, 0.002)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        zc = rng.uniform(-0.5, 0.5, 3)
+        rot = q * rng.uniform(0.05, 0.4, 3)  # column l: the image of u_l
+        flag = np.zeros(1, dtype=np.int64)
+        dum = np.zeros(3)
+        M = SB.model(phi, gx, gy, *args, fingers, base0m, bdimm, bhw, nv, ns, dum, dum, flag,
+                     True, rot, zc)
+        assert flag[0] == 0 and M.shape == (SB.NSLOT, 5, 2)
+
+        def at(z, phi=phi, gx=gx, gy=gy, flag=flag):
+            return SB.model(phi, gx, gy, *args, fingers, base0m, bdimm, bhw, nv, ns, z, z,
+                            flag, True, NOROT, z)[:, 0, 0]
+
+        for u in rng.uniform(-1.0, 1.0, (40, 3)):
+            v = at(zc + rot @ u)
+            tol_v = 1e-9 * (1.0 + np.abs(v))
+            assert np.all(M[:, 0, 0] - tol_v <= v) and np.all(v <= M[:, 0, 1] + tol_v)
+            for li in range(3):
+                h = 1e-5
+                d = (at(zc + rot @ (u + h * np.eye(3)[li])) -
+                     at(zc + rot @ (u - h * np.eye(3)[li]))) / (2 * h)
+                tol_d = 1e-4 * (1.0 + np.abs(d))
+                assert np.all(M[:, li + 1, 0] - tol_d <= d), li
+                assert np.all(d <= M[:, li + 1, 1] + tol_d), li
+            checked += 1
+    assert flag[0] == 0 and checked == 240
+
+
+def test_the_rotated_search_of_a_face_bounds_its_candidate(s2):
+    """_face_rot on quarters of the face above (grasp x and vertex 1 x halved), for the upper
+    edge's psi = pi/2 arc end at 80-85 deg (where S2's search spent most of its sub-boxes), on
+    those where that arc end is admissible throughout: when it certifies, the candidate at 3000
+    random points of the face outside the axis boxes it hands back is at most its bound, and
+    that bound is at most L + tol; it must certify most of them."""
+    import contact_modes.sound as SB
+
+    args, extra, zlo0, zhi0, base0m, bdimm = _s2_face(s2)
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = extra
+    omega = args[0]
+    ik = 1.0 / kappa**2
+    tol = math.radians(0.04)
+    rng = np.random.default_rng(4)
+    gx0, gy0 = s2.grasp.position
+    free = np.array([0, 1, 2])
+    tried = certified = 0
+    for _ in range(10):
+        phi = r(rng.uniform(80.0, 85.0))
+        gx, gy = gx0 + rng.uniform(-0.002, 0.002), gy0 + rng.uniform(-0.002, 0.002)
+        pt = (phi, gx, gy, *args, fingers, kappa, base0, bdim, bhw, nv, ns, nc)
+        for q0 in (-1.0, 0.0):
+            for q2 in (-1.0, 0.0):
+                zlo, zhi = zlo0.copy(), zhi0.copy()
+                zlo[0], zhi[0], zlo[2], zhi[2] = q0, q0 + 1.0, q2, q2 + 1.0
+                pc = np.empty(8)
+                SB.point_cone(0.5 * (zlo + zhi), *pt, pc)
+                assert pc[6] == 0
+                ref = e_a = pc[1]  # the upper edge at the face's centre: its branch
+                flag = np.zeros(1, dtype=np.int64)
+                M = SB.model(phi, gx, gy, *args, fingers, base0m, bdimm, bhw, nv, ns, zlo[free],
+                             zhi[free], flag, False, NOROT, zlo[free])
+                WC, RC, LC = np.zeros((6, 5, 2)), np.zeros((4, 5, 2)), np.zeros((3, 5, 2))
+                A, amode, _ = SB.cand_angle(M, SB.C_END1, 0.0, 1, 0, omega, ik, e_a, -1.0, flag,
+                                            WC, RC, LC, 0, zlo, zhi, free, -1, pt)
+                if flag[0] != 0 or amode != 0:
+                    continue  # not admissible throughout: the search splits such a face first
+                tried += 1
+                Af = np.zeros((ndim + 2, 2))
+                Af[0], Af[ndim + 1], Af[1:4] = A[0], A[4], A[1:4]
+                zs = zlo + rng.random((3000, ndim)) * (zhi - zlo)
+                vals = np.array([-(e_a + math.remainder(
+                    SB.point_candidate(z, SB.C_END1, 0.0, 0, *pt) - e_a, 2 * math.pi))
+                    for z in zs])
+                L = np.nanmax(vals) - 0.5 * tol
+                hlo, hhi = np.empty((SB.ROT_HAND, ndim)), np.empty((SB.ROT_HAND, ndim))
+                stats = np.zeros(4, dtype=np.int64)
+                rok, U, boxes, nh, L2 = SB._face_rot(
+                    Af, 1, ref, L, tol, SB.ROT_BUDGET, SB.C_END1, 0.0, e_a, zlo, zhi, *pt[:12],
+                    kappa, base0, bdim, bhw, nv, ns, nc, pt, stats, hlo, hhi)
+                assert L2 >= L and boxes <= SB.ROT_BUDGET + 1
+                if rok != 1:
+                    continue
+                certified += 1
+                assert U <= L2 + tol
+                handed = np.zeros(len(zs), dtype=bool)
+                for k in range(nh):
+                    handed |= np.all((zs >= hlo[k] - 1e-12) & (zs <= hhi[k] + 1e-12), axis=1)
+                ok = np.isfinite(vals) & ~handed
+                assert ok.sum() > 1000
+                assert np.all(vals[ok] <= U + 1e-12), (math.degrees(phi), np.max(vals[ok]) - U)
+    assert tried >= 5 and certified >= tried // 2, (tried, certified)

@@ -71,6 +71,11 @@
 #define R_OK 0
 #define R_EMPTY 1        /* an evaluated box point has an empty (or split) cone: the robust cone is empty */
 #define R_UNCERTIFIED 2  /* the search ran out of its box budget: returned empty, to stay sound */
+/* a face's rotated search (sound.py) */
+#define ROT_MIN_FREE 3   /* free dimensions of a face for it */
+#define ROT_BUDGET 96    /* its sub-boxes before it gives up */
+#define ROT_HAND 16      /* the axis boxes it may hand back */
+#define ROT_EXT 0.25     /* the largest half-extent (z units) of a handed-back axis box */
 
 /* slots of the model array */
 #define S_G 0      /* 0..2 G */
@@ -343,9 +348,11 @@ static inline void d_meet(const dual *a, const dual *b, int n, dual *out)
  * ------------------------------------------------------------------------------------------ */
 
 /* Base parameter k over the sub-box: nominal + half-width * z of its dimension. Derivatives are
- * with respect to the local coordinates u = (z - centre) / radius in [-1, 1]. */
+ * with respect to the local coordinates u = (z - centre) / radius in [-1, 1]. With a rotation
+ * (rot not NULL, row-major with stride MAX_UNCERTAIN_DIMS) the sub-box is the parallelepiped
+ * z = rzc + rot u (sound.py _bvar). */
 static void _bvar(int64_t k, const k_sound *sp, const double *zlo, const double *zhi, int n,
-                  dual *out)
+                  const double *rot, const double *rzc, dual *out)
 {
     for (int i = 0; i < n; i++) {
         out->v[i][0] = 0.0;
@@ -358,6 +365,19 @@ static void _bvar(int64_t k, const k_sound *sp, const double *zlo, const double 
         out->v[0][1] = base0[k];
         out->v[n - 1][0] = base0[k];
         out->v[n - 1][1] = base0[k];
+    } else if (rot != NULL) {
+        double c = base0[k] + bhw[k] * rzc[j];
+        double w = 0.0;
+        for (int li = 0; li < n - 2; li++) {
+            double g = bhw[k] * rot[j * MAX_UNCERTAIN_DIMS + li];
+            out->v[li + 1][0] = g;
+            out->v[li + 1][1] = g;
+            w += fabs(g);
+        }
+        out->v[0][0] = c - w;
+        out->v[0][1] = c + w;
+        out->v[n - 1][0] = c;
+        out->v[n - 1][1] = c;
     } else {
         out->v[0][0] = base0[k] + bhw[k] * zlo[j];
         out->v[0][1] = base0[k] + bhw[k] * zhi[j];
@@ -375,25 +395,26 @@ static void _bvar(int64_t k, const k_sound *sp, const double *zlo, const double 
  * 7.. vertices (x, y), then surface mus, then corner mus. */
 static void _contact(int64_t j, double c, double s, const dual *gxd, const dual *gyd,
                      const k_mode *md, const k_sound *sp, const double *zlo, const double *zhi,
-                     int n, int *flag, dual *rx, dual *ry, dual *nx, dual *ny, dual *mu)
+                     int n, int *flag, const double *rot, const double *rzc, dual *rx, dual *ry,
+                     dual *nx, dual *ny, dual *mu)
 {
     int64_t nv = sp->nv, ns = sp->ns;
     dual px, py, t1, t2, t3;
     if (md->ctype[j] == 0) {
         int64_t k = md->cidx[j];
-        _bvar(7 + 2 * k, sp, zlo, zhi, n, &px);
-        _bvar(8 + 2 * k, sp, zlo, zhi, n, &py);
+        _bvar(7 + 2 * k, sp, zlo, zhi, n, rot, rzc, &px);
+        _bvar(8 + 2 * k, sp, zlo, zhi, n, rot, rzc, &py);
         d_const(md->snormal[2 * j], n, nx);
         d_const(md->snormal[2 * j + 1], n, ny);
-        _bvar(7 + 2 * nv + md->eidx[j], sp, zlo, zhi, n, mu);
+        _bvar(7 + 2 * nv + md->eidx[j], sp, zlo, zhi, n, rot, rzc, mu);
     } else {
         int64_t k = md->cidx[j];
         int64_t k2 = (k + 1) % nv;
         dual ax, ay, bx, by, dx, dy, il, ux, uy;
-        _bvar(7 + 2 * k, sp, zlo, zhi, n, &ax);
-        _bvar(8 + 2 * k, sp, zlo, zhi, n, &ay);
-        _bvar(7 + 2 * k2, sp, zlo, zhi, n, &bx);
-        _bvar(8 + 2 * k2, sp, zlo, zhi, n, &by);
+        _bvar(7 + 2 * k, sp, zlo, zhi, n, rot, rzc, &ax);
+        _bvar(8 + 2 * k, sp, zlo, zhi, n, rot, rzc, &ay);
+        _bvar(7 + 2 * k2, sp, zlo, zhi, n, rot, rzc, &bx);
+        _bvar(8 + 2 * k2, sp, zlo, zhi, n, rot, rzc, &by);
         d_sub(&bx, &ax, n, &dx);
         d_sub(&by, &ay, n, &dy);
         /* il = d_recip(d_sqrt(d_add(d_sq(dx), d_sq(dy)), flag), flag) */
@@ -417,7 +438,7 @@ static void _contact(int64_t j, double c, double s, const dual *gxd, const dual 
         d_scale(&ux, c, n, &t1);
         d_scale(&uy, s, n, &t2);
         d_sub(&t1, &t2, n, ny);
-        _bvar(7 + 2 * nv + ns + md->eidx[j], sp, zlo, zhi, n, mu);
+        _bvar(7 + 2 * nv + ns + md->eidx[j], sp, zlo, zhi, n, rot, rzc, mu);
     }
     dual dxp, dyp;
     d_sub(&px, gxd, n, &dxp);
@@ -459,7 +480,8 @@ static void _gravity_c(const dual *M, double ik, int n, dual *restrict out)
 /* All model quantities over the sub-box [zlo, zhi]: M (NSLOT_ALL duals of n = D + 2 rows: the
  * NSLOT of sound.py and the derived S_IT3, S_CC, S_KF). */
 static void model(double phi, double gx, double gy, const k_mode *md, const k_sound *sp,
-                  const double *zlo, const double *zhi, int *flag, int vt, dual *M)
+                  const double *zlo, const double *zhi, int *flag, int vt, const double *rot,
+                  const double *rzc, dual *M)
 {
     int n = (int)sp->ndim + 2;
     double omega = md->omega;
@@ -474,15 +496,15 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
     double c = cos(phi);
     double s = sin(phi);
     dual gxd, gyd, cx, cy, ms, mug, fng, F, rcx, wg, t1, t2;
-    _bvar(0, sp, zlo, zhi, n, &t1);
+    _bvar(0, sp, zlo, zhi, n, rot, rzc, &t1);
     d_addc(&t1, gx, n, &gxd);
-    _bvar(1, sp, zlo, zhi, n, &t1);
+    _bvar(1, sp, zlo, zhi, n, rot, rzc, &t1);
     d_addc(&t1, gy, n, &gyd);
-    _bvar(2, sp, zlo, zhi, n, &cx);
-    _bvar(3, sp, zlo, zhi, n, &cy);
-    _bvar(4, sp, zlo, zhi, n, &ms);
-    _bvar(5, sp, zlo, zhi, n, &mug);
-    _bvar(6, sp, zlo, zhi, n, &fng);
+    _bvar(2, sp, zlo, zhi, n, rot, rzc, &cx);
+    _bvar(3, sp, zlo, zhi, n, rot, rzc, &cy);
+    _bvar(4, sp, zlo, zhi, n, rot, rzc, &ms);
+    _bvar(5, sp, zlo, zhi, n, rot, rzc, &mug);
+    _bvar(6, sp, zlo, zhi, n, rot, rzc, &fng);
     /* F = d_scale(d_mul(mug, fng), fingers) */
     d_mul(&mug, &fng, n, &t1);
     d_scale(&t1, fingers, n, &F);
@@ -502,7 +524,8 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
     d_scale(&t1, -1.0, n, &M[S_G + 2]);
     if (kind == K_KIND_STICK || kind == K_KIND_SLIDE1) {
         dual rx, ry, nx, ny, mu, ty;
-        _contact(0, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, &rx, &ry, &nx, &ny, &mu);
+        _contact(0, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, rot, rzc, &rx, &ry, &nx, &ny,
+                 &mu);
         const dual *tx = &ny;
         d_scale(&nx, -1.0, n, &ty);
         dual *f1x = &M[S_W1], *f1y = &M[S_W1 + 1], *f2x = &M[S_W2], *f2y = &M[S_W2 + 1];
@@ -539,8 +562,10 @@ static void model(double phi, double gx, double gy, const k_mode *md, const k_so
         d_const(1.0, n, &M[S_VT + 1]);
     } else {
         dual r1x, r1y, n1x, n1y, mu1, r2x, r2y, n2x, n2y, mu2, t1y, t2y;
-        _contact(0, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, &r1x, &r1y, &n1x, &n1y, &mu1);
-        _contact(1, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, &r2x, &r2y, &n2x, &n2y, &mu2);
+        _contact(0, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, rot, rzc, &r1x, &r1y, &n1x,
+                 &n1y, &mu1);
+        _contact(1, c, s, &gxd, &gyd, md, sp, zlo, zhi, n, flag, rot, rzc, &r2x, &r2y, &n2x,
+                 &n2y, &mu2);
         const dual *t1x = &n1y;
         d_scale(&n1x, -1.0, n, &t1y);
         const dual *t2x = &n2y;
@@ -1230,8 +1255,8 @@ static inline double _anchor(double glo, double ghi, double lo, double hi, doubl
  * at the corner the derivative rows point to plus the mean value slack (sound.py _wm_tight). */
 static void _wm_tight(dual *wm, int64_t kd, double ps, const point_ctx *px)
 {
-    if (!(wm->v[0][0] <= 0.0 && wm->v[0][1] >= 0.0))
-        return;
+    if (px->nl < 0 || !(wm->v[0][0] <= 0.0 && wm->v[0][1] >= 0.0))
+        return;  /* nl < 0: a rotated sub-box, whose corners are not those of [zlo, zhi] */
     int64_t ndim = px->ndim;
     const double *zlo = px->zlo, *zhi = px->zhi;
     double z[MAX_UNCERTAIN_DIMS];
@@ -1972,10 +1997,311 @@ static int _cone_failed(const double *pc, int64_t boxes, int64_t *stats, double 
     return pc[6] == K_SPLIT ? R_UNCERTIFIED : R_EMPTY;
 }
 
+/* Bound the candidate pk (arc psi pp, branch pe) over a face [zlo, zhi] in coordinates turned to
+ * its gradient (sound.py _face_rot): returns 1 certified (*u the largest bound of a pruned
+ * sub-box, hlo/hhi rows 0..*nh-1 the axis boxes handed back) or 0 gave up; *boxes its sub-boxes,
+ * *Lp raised by the exact edges it evaluated on the face. */
+static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol, int64_t budget,
+                     int64_t pk, double pp, double pe, const double *zlo, const double *zhi,
+                     double phi, double gx, double gy, const k_mode *md, const k_sound *sp,
+                     int64_t *stats, double *hlo, double *hhi, double *u, int64_t *boxes_out,
+                     int64_t *nh_out)
+{
+    double L = *Lp;
+    int64_t ndim = sp->ndim;
+    double ik = 1.0 / (sp->kappa * sp->kappa);
+    double omega = md->omega;
+    double sign = side == 0 ? 1.0 : -1.0;
+    int64_t fmap[MAX_UNCERTAIN_DIMS], loc[MAX_UNCERTAIN_DIMS];
+    int nl = 0;
+    *u = 0.0;
+    *boxes_out = 0;
+    *nh_out = 0;
+    for (int64_t i = 0; i < ndim; i++) {
+        loc[i] = -1;
+        if (zhi[i] > zlo[i]) {
+            fmap[nl] = i;
+            loc[i] = nl;
+            nl += 1;
+        }
+    }
+    int n = nl + 2;
+    /* the gradient direction in z units (row l is d/du = d/dz * r) */
+    double r[MAX_UNCERTAIN_DIMS], y0[MAX_UNCERTAIN_DIMS], v[MAX_UNCERTAIN_DIMS];
+    double gn = 0.0;
+    for (int li = 0; li < nl; li++) {
+        int64_t i = fmap[li];
+        r[li] = 0.5 * (zhi[i] - zlo[i]);
+        y0[li] = 0.5 * (zlo[i] + zhi[i]);
+        v[li] = 0.5 * (A->v[i + 1][0] + A->v[i + 1][1]) / r[li];
+        gn += v[li] * v[li];
+    }
+    gn = sqrt(gn);
+    if (!(gn > 0.0))
+        return 0;
+    for (int li = 0; li < nl; li++)
+        v[li] /= gn;
+    /* Householder: Q = I - 2 h h^T / h^T h, h = v + sgn(v_0) e_0 */
+    double Q[MAX_UNCERTAIN_DIMS][MAX_UNCERTAIN_DIMS], h[MAX_UNCERTAIN_DIMS];
+    for (int li = 0; li < nl; li++)
+        h[li] = v[li];
+    h[0] += v[0] >= 0.0 ? 1.0 : -1.0;
+    double hh = 0.0;
+    for (int li = 0; li < nl; li++)
+        hh += h[li] * h[li];
+    for (int a = 0; a < nl; a++) {
+        for (int b = 0; b < nl; b++)
+            Q[a][b] = (a == b ? 1.0 : 0.0) - 2.0 * h[a] * h[b] / hh;
+    }
+    double rad[MAX_UNCERTAIN_DIMS];
+    for (int m = 0; m < nl; m++)
+        rad[m] = 0.0;
+    for (int li = 0; li < nl; li++) {
+        for (int m = 0; m < nl; m++)
+            rad[m] += fabs(Q[li][m]) * r[li];
+    }
+    /* the face's pinned dimensions folded into the base values, as edge_bound does */
+    int64_t nb = sp->nb;
+    double base0m[NB_MAX];
+    int64_t bdimm[NB_MAX];
+    memcpy(base0m, sp->base0, sizeof(double) * (size_t)nb);
+    memcpy(bdimm, sp->bdim, sizeof(int64_t) * (size_t)nb);
+    for (int64_t k = 0; k < nb; k++) {
+        int64_t j = sp->bdim[k];
+        if (j < 0)
+            continue;
+        if (loc[j] >= 0) {
+            bdimm[k] = loc[j];
+        } else {
+            base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
+            bdimm[k] = -1;
+        }
+    }
+    k_sound spm = *sp;
+    spm.base0 = base0m;
+    spm.bdim = bdimm;
+    spm.ndim = nl;
+    point_ctx pctx;  /* nl = -1: no corner bounds of W_m in a rotated sub-box */
+    pctx.zlo = zlo;
+    pctx.zhi = zhi;
+    pctx.fmap = fmap;
+    pctx.nl = -1;
+    pctx.ndim = ndim;
+    pctx.phi = phi;
+    pctx.gx = gx;
+    pctx.gy = gy;
+    pctx.md = md;
+    pctx.sp = sp;
+    double ulo[ROT_BUDGET + 2][MAX_UNCERTAIN_DIMS], uhi[ROT_BUDGET + 2][MAX_UNCERTAIN_DIMS];
+    /* start from the two halves of the parallelepiped along the gradient */
+    for (int li = 0; li < nl; li++) {
+        ulo[0][li] = -1.0;
+        uhi[0][li] = 1.0;
+        ulo[1][li] = -1.0;
+        uhi[1][li] = 1.0;
+    }
+    uhi[0][0] = 0.0;
+    ulo[1][0] = 0.0;
+    int64_t top = 2;
+    double rot[MAX_UNCERTAIN_DIMS * MAX_UNCERTAIN_DIMS];
+    double yc[MAX_UNCERTAIN_DIMS], ext[MAX_UNCERTAIN_DIMS], z[MAX_UNCERTAIN_DIMS];
+    double dum[MAX_UNCERTAIN_DIMS] = {0.0};
+    double lo[MAX_UNCERTAIN_DIMS], hi[MAX_UNCERTAIN_DIMS], ua[MAX_UNCERTAIN_DIMS];
+    dual M[NSLOT_ALL], WC[6], RC[4], LC[3], B;
+    for (int q = 0; q < 6; q++)
+        d_const(0.0, n, &WC[q]);
+    for (int q = 0; q < 4; q++)
+        d_const(0.0, n, &RC[q]);
+    for (int q = 0; q < 3; q++)
+        d_const(0.0, n, &LC[q]);
+    double U = -1e300;
+    int64_t boxes = 0;
+    int64_t nh = 0;
+    double T = L + tol;
+    if (budget > ROT_BUDGET)
+        budget = ROT_BUDGET;
+    while (top > 0) {
+        top -= 1;
+        boxes += 1;
+        *boxes_out = boxes;
+        if (boxes > budget)
+            return 0;
+        memcpy(lo, ulo[top], sizeof(double) * (size_t)nl);
+        memcpy(hi, uhi[top], sizeof(double) * (size_t)nl);
+        /* image: y = y0 + Q diag(rad) (c + diag(w) u'), u' in [-1, 1] */
+        int miss = 0;
+        for (int a = 0; a < nl; a++) {
+            yc[a] = y0[a];
+            ext[a] = 0.0;
+            for (int m = 0; m < nl; m++) {
+                double cm = 0.5 * (lo[m] + hi[m]);
+                double wm = 0.5 * (hi[m] - lo[m]);
+                yc[a] += Q[a][m] * rad[m] * cm;
+                rot[a * MAX_UNCERTAIN_DIMS + m] = Q[a][m] * rad[m] * wm;
+                ext[a] += fabs(rot[a * MAX_UNCERTAIN_DIMS + m]);
+            }
+            int64_t i = fmap[a];
+            if (yc[a] - ext[a] > zhi[i] || yc[a] + ext[a] < zlo[i])
+                miss = 1;
+        }
+        if (miss)
+            continue;
+        int flag = 0;
+        model(phi, gx, gy, md, &spm, dum, dum, &flag, pk == C_ROOT, rot, yc, M);
+        stats[1] += 1;
+        if (flag != 0)
+            return 0;
+        int amode, hint;
+        cand_angle(M, pk, pp, 1, 0.0, omega, ik, pe, sign, n, &flag, WC, RC, LC, 0, &pctx, &B,
+                   &amode, &hint);
+        stats[1] += 1;
+        if (flag != 0 || amode == 2)
+            return 0;
+        double ub;
+        int split;
+        if (amode == 1) {
+            ub = B.v[0][1];
+            split = hint >= 0 ? hint : -1;
+        } else {
+            double th_c = sign * B.v[n - 1][0];
+            double slack = 0.0;
+            double best = -1.0;
+            split = -1;
+            for (int m = 0; m < nl; m++) {
+                double g;
+                ua[m] = _anchor(B.v[m + 1][0], B.v[m + 1][1], lo[m], hi[m], &g);
+                slack += g;
+                double a0 = fabs(B.v[m + 1][0]), a1 = fabs(B.v[m + 1][1]);
+                double w = PYMAX(a0, a1);
+                if (w > best) {
+                    best = w;
+                    split = m;
+                }
+            }
+            int inside = 1;
+            for (int64_t i = 0; i < ndim; i++)
+                z[i] = zlo[i];
+            for (int a = 0; a < nl; a++) {
+                double ya = y0[a];
+                for (int m = 0; m < nl; m++)
+                    ya += Q[a][m] * rad[m] * ua[m];
+                int64_t i = fmap[a];
+                z[i] = ya;
+                if (ya < zlo[i] || ya > zhi[i])
+                    inside = 0;
+            }
+            double af = point_candidate(z, pk, pp, 0.0, phi, gx, gy, md, sp);
+            if (!isfinite(af))
+                return 0;
+            double vf = sign * (th_c + k_wrap(af - th_c));
+            if (vf > L) {
+                /* f <= c: the exact edge at the face point nearest the anchor may raise L */
+                for (int a = 0; a < nl; a++) {
+                    int64_t i = fmap[a];
+                    z[i] = PYMIN(PYMAX(z[i], zlo[i]), zhi[i]);
+                }
+                int at_vertex = 1;
+                for (int64_t i = 0; i < ndim; i++) {
+                    if (fabs(z[i]) != 1.0)
+                        at_vertex = 0;
+                }
+                if (!at_vertex) {
+                    double pc[8] = {0.0};
+                    point_cone(z, phi, gx, gy, md, sp, pc);
+                    if (pc[6] != K_OK)
+                        return 0;
+                    double lf = ref + k_wrap(pc[0] - ref);
+                    double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
+                    if (sign * ef > L) {
+                        L = sign * ef;
+                        *Lp = L;
+                        T = L + tol;
+                    }
+                }
+            }
+            if (inside && vf > T)
+                return 0;  /* a better incumbent on the face: the axis search finds it */
+            ub = PYMIN(B.v[0][1], vf + slack);
+            if (ub > T) {
+                /* the bound over the part within the face: with d_m = (u_m(z) - ua_m) / w_m,
+                 * c(z) <= vf + sum_m max(B_m,lo d_m, B_m,hi d_m), a convex function of z, so
+                 * its largest value over the face clipped to the image's bounding box (a
+                 * superset) is at one of that box's corners */
+                double ubc = -1e300;
+                for (int t = 0; t < (1 << nl); t++) {
+                    double val = vf;
+                    for (int m = 0; m < nl; m++) {
+                        double um = 0.0;
+                        for (int a = 0; a < nl; a++) {
+                            int64_t i = fmap[a];
+                            double ya = ((t >> a) & 1) ? PYMIN(zhi[i], yc[a] + ext[a])
+                                                       : PYMAX(zlo[i], yc[a] - ext[a]);
+                            um += Q[a][m] * (ya - y0[a]);
+                        }
+                        double dm = (um / rad[m] - ua[m]) / (0.5 * (hi[m] - lo[m]));
+                        double p0 = B.v[m + 1][0] * dm, p1 = B.v[m + 1][1] * dm;
+                        val += PYMAX(p0, p1);
+                    }
+                    if (val > ubc)
+                        ubc = val;
+                }
+                if (ubc < ub)
+                    ub = ubc;
+            }
+            double emax = 0.0;
+            for (int a = 0; a < nl; a++)
+                emax = PYMAX(emax, ext[a]);
+            if (!inside && vf > T && ub > T && emax > ROT_EXT) {
+                /* split the u dimension of the largest extent: the part near the boundary
+                 * shrinks until it can be handed back */
+                double wbest = -1.0;
+                for (int m = 0; m < nl; m++) {
+                    if (rad[m] * (hi[m] - lo[m]) > wbest) {
+                        wbest = rad[m] * (hi[m] - lo[m]);
+                        split = m;
+                    }
+                }
+            } else if (!inside && vf > T && ub > T) {
+                if (nh >= ROT_HAND)
+                    return 0;
+                for (int64_t i = 0; i < ndim; i++) {
+                    hlo[nh * ndim + i] = zlo[i];
+                    hhi[nh * ndim + i] = zhi[i];
+                }
+                for (int a = 0; a < nl; a++) {
+                    int64_t i = fmap[a];
+                    hlo[nh * ndim + i] = PYMAX(zlo[i], yc[a] - ext[a]);
+                    hhi[nh * ndim + i] = PYMIN(zhi[i], yc[a] + ext[a]);
+                }
+                nh += 1;
+                continue;
+            }
+        }
+        if (ub <= T) {
+            if (ub > U)
+                U = ub;
+            continue;
+        }
+        if (split < 0 || hi[split] - lo[split] < 1e-9 || top + 2 > budget)
+            return 0;
+        double mid = 0.5 * (lo[split] + hi[split]);
+        memcpy(ulo[top], lo, sizeof(double) * (size_t)nl);
+        memcpy(uhi[top], hi, sizeof(double) * (size_t)nl);
+        uhi[top][split] = mid;
+        memcpy(ulo[top + 1], lo, sizeof(double) * (size_t)nl);
+        memcpy(uhi[top + 1], hi, sizeof(double) * (size_t)nl);
+        ulo[top + 1][split] = mid;
+        top += 2;
+    }
+    *u = U;
+    *nh_out = nh;
+    return 1;
+}
+
 static int edge_bound(int side, double ref, double L0, double phi, double gx, double gy,
                       const k_mode *md, const k_sound *sp, const double *fv, int64_t nfv,
                       int64_t *stats, double *blo, double *bhi, int64_t *pin_k, double *pin_p,
-                      double *pin_e, root_cache *root, double *bound)
+                      double *pin_e, int64_t *prot, root_cache *root, double *bound)
 {
     int64_t ndim = sp->ndim;
     int64_t budget = sp->budget;
@@ -2000,6 +2326,10 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     pink[0] = -1;
     pinp[0] = 0.0;
     pine[0] = 0.0;
+    /* per box 1 when a rotated search of its face gave up (its sub-faces do not retry) */
+    prot[0] = 0;
+    double hlo[ROT_HAND * MAX_UNCERTAIN_DIMS], hhi[ROT_HAND * MAX_UNCERTAIN_DIMS];
+    dual Ar;
     double L = L0;
     double U = -1e300;
     double pc[8] = {0.0};
@@ -2048,6 +2378,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         int64_t pk = pink[top];
         double pp = pinp[top];
         double pe = pine[top];
+        int64_t pr = prot[top];
+        int can_rot = 0;
         int reduce = 0;
         int64_t rk = -1;
         double rp = 0.0;
@@ -2139,9 +2471,11 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     zhim[li] = zhi[fmap[li]];
                 }
                 spm.ndim = nl;
-                model(phi, gx, gy, md, &spm, zlom, zhim, &flag, pk < 0 || pk == C_ROOT, M);
+                model(phi, gx, gy, md, &spm, zlom, zhim, &flag, pk < 0 || pk == C_ROOT, NULL,
+                      NULL, M);
             } else {
-                model(phi, gx, gy, md, sp, zlo, zhi, &flag, pk < 0 || pk == C_ROOT, M);
+                model(phi, gx, gy, md, sp, zlo, zhi, &flag, pk < 0 || pk == C_ROOT, NULL, NULL,
+                      M);
             }
             stats[1] += 1;
             /* the ray whose moment reaches the W_m = 0 line (the larger at the centre) */
@@ -2280,6 +2614,11 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                         continue;
                     }
                     double th_c = sign * A.v[n - 1][0];  /* the candidate's angle at the centre */
+                    if (pk >= 0 && nl >= ROT_MIN_FREE && pr == 0 && kq != C_ROOT &&
+                        kq != C_SLIDE) {
+                        can_rot = 1;  /* an arc point's candidate on a face: rotatable */
+                        Ar = A;
+                    }
                     /* face point: certified monotone dims at their worst face */
                     double slack = 0.0;
                     for (int64_t i = 0; i < ndim; i++) {
@@ -2386,6 +2725,31 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             stats[2] += 1;
             continue;
         }
+        if (can_rot && !reduce) {
+            /* a face the first-order bound does not settle: bisect it in coordinates turned to
+             * its gradient (sound.py), else in its own axes */
+            double ru;
+            int64_t rb, nh;
+            int rok = _face_rot(&Ar, side, ref, &L, tol, ROT_BUDGET, pk, pp, e_a, zlo, zhi, phi,
+                                gx, gy, md, sp, stats, hlo, hhi, &ru, &rb, &nh);
+            boxes += rb;
+            if (rok == 1 && top + nh <= budget) {
+                if (ru > U)
+                    U = ru;
+                stats[2] += 1;
+                for (int64_t ih = 0; ih < nh; ih++) {  /* the parts near the face's boundary */
+                    memcpy(blo + top * ndim, hlo + ih * ndim, sizeof(double) * ndim);
+                    memcpy(bhi + top * ndim, hhi + ih * ndim, sizeof(double) * ndim);
+                    pink[top] = pk;
+                    pinp[top] = pp;
+                    pine[top] = e_a;
+                    prot[top] = 1;
+                    top += 1;
+                }
+                continue;
+            }
+            pr = 1;
+        }
         if (reduce) {
             /* monotone reduction: f <= c (the one candidate) on the box and c is monotone in
              * the dimensions `mono`, so max f <= max c over the face where they sit at their
@@ -2407,6 +2771,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             pink[top] = rk;
             pinp[top] = rp;
             pine[top] = e_a;
+            prot[top] = pr;
             top += 1;
             continue;
         }
@@ -2441,6 +2806,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
         pinp[top + 1] = pp;
         pine[top] = e_a;
         pine[top + 1] = e_a;
+        prot[top] = pr;
+        prot[top + 1] = pr;
         top += 2;
     }
     stats[0] += boxes;
@@ -2496,9 +2863,9 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
      * candidate a monotone reduction pinned */
     int64_t rows = sp->budget + 2;
     /* one allocation: the corners (rows, ndim) x 2, the pinned candidates' psi, branch anchor
-     * and kind (rows) */
+     * and kind, and the rotated-search flag (rows) */
     double *blo = malloc(sizeof(double) * (size_t)(rows * ndim * 2 + 2 * rows)
-                         + sizeof(int64_t) * (size_t)rows);
+                         + sizeof(int64_t) * (size_t)(2 * rows));
     if (blo == NULL) {
         out[0] = NAN;
         out[1] = NAN;
@@ -2510,11 +2877,12 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
     double *pin_p = bhi + rows * ndim;
     double *pin_e = pin_p + rows;
     int64_t *pin_k = (int64_t *)(pin_e + rows);
+    int64_t *prot = pin_k + rows;
     double u0, u1;
     root_cache root;
     root.valid = 0;
     int code = edge_bound(0, ref, L0, phi, gx, gy, md, sp, fv0, n, stats, blo, bhi, pin_k, pin_p,
-                          pin_e, &root, &u0);
+                          pin_e, prot, &root, &u0);
     if (code != R_OK) {
         free(blo);
         out[0] = NAN;
@@ -2523,7 +2891,7 @@ int k_sound_batch(double phi, double gx, double gy, const k_mode *md, const k_ba
         return code;
     }
     code = edge_bound(1, ref, L1, phi, gx, gy, md, sp, fv1, n, stats, blo, bhi, pin_k, pin_p,
-                      pin_e, &root, &u1);
+                      pin_e, prot, &root, &u1);
     free(blo);
     if (code != R_OK) {
         out[0] = NAN;
