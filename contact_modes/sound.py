@@ -1249,6 +1249,32 @@ def line_search(side, ref, L, fv, nsamp, phi, gx, gy, omega, kind, ctype, cidx, 
     return L
 
 
+def _fold_pinned(base0, bdim, bhw, zlo, loc, base0m, bdimm):
+    """A face's pinned dimensions (loc[j] < 0) folded into the base values base0m, the free
+    ones renumbered to their local index loc[j] in bdimm (the face's compact duals)."""
+    for k in range(base0.shape[0]):
+        j = bdim[k]
+        if j < 0:
+            continue
+        if loc[j] >= 0:
+            base0m[k] = base0[k]
+            bdimm[k] = loc[j]
+        else:
+            base0m[k] = base0[k] + bhw[k] * zlo[j]
+            bdimm[k] = -1
+
+
+def _bisect_into(blo, bhi, top, zlo, zhi, d):
+    """The two halves of [zlo, zhi] along dimension d, as rows top and top + 1 of the stack."""
+    mid = 0.5 * (zlo[d] + zhi[d])
+    blo[top] = zlo
+    bhi[top] = zhi
+    bhi[top, d] = mid
+    blo[top + 1] = zlo
+    bhi[top + 1] = zhi
+    blo[top + 1, d] = mid
+
+
 def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, omega, kind, ctype,
               cidx, eidx, along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
               pt, stats, hlo, hhi):
@@ -1311,19 +1337,9 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
     for li in range(nl):
         for m in range(nl):
             rad[m] += abs(Q[li, m]) * r[li]
-    # the face's pinned dimensions folded into the base values, as edge_bound does
-    nb = base0.shape[0]
     base0m = base0.copy()
     bdimm = bdim.copy()
-    for k in range(nb):
-        j = bdim[k]
-        if j < 0:
-            continue
-        if loc[j] >= 0:
-            bdimm[k] = loc[j]
-        else:
-            base0m[k] = base0[k] + bhw[k] * zlo[j]
-            bdimm[k] = -1
+    _fold_pinned(base0, bdim, bhw, zlo, loc, base0m, bdimm)
     ulo = np.empty((budget + 2, nl))
     uhi = np.empty((budget + 2, nl))
     # the whole parallelepiped reaches past the face, which its first-order bound did not
@@ -1491,13 +1507,7 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
             continue
         if split < 0 or hi[split] - lo[split] < 1e-9 or top + 2 > budget:
             return 0, 0.0, boxes, 0, L
-        mid = 0.5 * (lo[split] + hi[split])
-        ulo[top] = lo
-        uhi[top] = hi
-        uhi[top, split] = mid
-        ulo[top + 1] = lo
-        uhi[top + 1] = hi
-        ulo[top + 1, split] = mid
+        _bisect_into(ulo, uhi, top, lo, hi, split)
         top += 2
     return 1, U, boxes, nh, L
 
@@ -1547,7 +1557,6 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
     mono = np.zeros(ndim, dtype=np.bool_)
     # a face's pinned dimensions have zero derivative rows throughout: the duals leave them
     # out (rows of the free dimensions fmap[:nl] only, the pinned ones folded into base0m)
-    nb = base0.shape[0]
     base0m = base0.copy()
     bdimm = bdim.copy()
     fmap = np.zeros(max(ndim, 1), dtype=np.int64)
@@ -1644,16 +1653,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 else:
                     loc[i] = -1
             if nl < ndim:
-                for k in range(nb):
-                    j = bdim[k]
-                    if j < 0:
-                        continue
-                    if loc[j] >= 0:
-                        base0m[k] = base0[k]
-                        bdimm[k] = loc[j]
-                    else:
-                        base0m[k] = base0[k] + bhw[k] * zlo[j]
-                        bdimm[k] = -1
+                _fold_pinned(base0, bdim, bhw, zlo, loc, base0m, bdimm)
                 M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
                           fingers, base0m, bdimm, bhw, nv, ns, zlo[fmap[:nl]], zhi[fmap[:nl]],
                           flag, pk < 0 or pk == C_ROOT, norot, zc)
@@ -1950,13 +1950,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             stats[0] += boxes
             stats[3] += 1
             return R_UNCERTIFIED, 0.0
-        mid = 0.5 * (zlo[split_dim] + zhi[split_dim])
-        blo[top] = zlo
-        bhi[top] = zhi
-        bhi[top, split_dim] = mid
-        blo[top + 1] = zlo
-        bhi[top + 1] = zhi
-        blo[top + 1, split_dim] = mid
+        _bisect_into(blo, bhi, top, zlo, zhi, split_dim)
         pink[top] = pk
         pinp[top] = pp
         pink[top + 1] = pk
@@ -2030,7 +2024,8 @@ def _maybe_jit():
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "_anchor", "_wm_tight", "point_cone", "_cand_dir", "_face_rot",
+                 "_anchor", "_wm_tight", "point_cone", "_cand_dir", "_fold_pinned",
+                 "_bisect_into", "_face_rot",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

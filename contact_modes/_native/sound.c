@@ -1997,6 +1997,43 @@ static int _cone_failed(const double *pc, int64_t boxes, int64_t *stats, double 
     return pc[6] == K_SPLIT ? R_UNCERTIFIED : R_EMPTY;
 }
 
+/* sound.py pt with the sub-box [zlo, zhi] and its free dimensions fmap[:nl] (nl < 0: a rotated
+ * sub-box, whose corners are not those of [zlo, zhi]). */
+static void _point_ctx_init(point_ctx *px, const double *zlo, const double *zhi,
+                            const int64_t *fmap, int nl, double phi, double gx, double gy,
+                            const k_mode *md, const k_sound *sp)
+{
+    px->zlo = zlo;
+    px->zhi = zhi;
+    px->fmap = fmap;
+    px->nl = nl;
+    px->ndim = sp->ndim;
+    px->phi = phi;
+    px->gx = gx;
+    px->gy = gy;
+    px->md = md;
+    px->sp = sp;
+}
+
+/* A face's pinned dimensions (loc[j] < 0) folded into the base values base0m, the free ones
+ * renumbered to their local index loc[j] in bdimm (sound.py _fold_pinned). */
+static void _fold_pinned(const k_sound *sp, const double *zlo, const int64_t *loc,
+                         double *base0m, int64_t *bdimm)
+{
+    for (int64_t k = 0; k < sp->nb; k++) {
+        int64_t j = sp->bdim[k];
+        if (j < 0)
+            continue;
+        if (loc[j] >= 0) {
+            base0m[k] = sp->base0[k];
+            bdimm[k] = loc[j];
+        } else {
+            base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
+            bdimm[k] = -1;
+        }
+    }
+}
+
 /* Bound the candidate pk (arc psi pp, branch pe) over a face [zlo, zhi] in coordinates turned to
  * its gradient (sound.py _face_rot): returns 1 certified (*u the largest bound of a pruned
  * sub-box, hlo/hhi rows 0..*nh-1 the axis boxes handed back) or 0 gave up; *boxes its sub-boxes,
@@ -2060,38 +2097,18 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
         for (int m = 0; m < nl; m++)
             rad[m] += fabs(Q[li][m]) * r[li];
     }
-    /* the face's pinned dimensions folded into the base values, as edge_bound does */
     int64_t nb = sp->nb;
     double base0m[NB_MAX];
     int64_t bdimm[NB_MAX];
     memcpy(base0m, sp->base0, sizeof(double) * (size_t)nb);
     memcpy(bdimm, sp->bdim, sizeof(int64_t) * (size_t)nb);
-    for (int64_t k = 0; k < nb; k++) {
-        int64_t j = sp->bdim[k];
-        if (j < 0)
-            continue;
-        if (loc[j] >= 0) {
-            bdimm[k] = loc[j];
-        } else {
-            base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
-            bdimm[k] = -1;
-        }
-    }
+    _fold_pinned(sp, zlo, loc, base0m, bdimm);
     k_sound spm = *sp;
     spm.base0 = base0m;
     spm.bdim = bdimm;
     spm.ndim = nl;
     point_ctx pctx;  /* nl = -1: no corner bounds of W_m in a rotated sub-box */
-    pctx.zlo = zlo;
-    pctx.zhi = zhi;
-    pctx.fmap = fmap;
-    pctx.nl = -1;
-    pctx.ndim = ndim;
-    pctx.phi = phi;
-    pctx.gx = gx;
-    pctx.gy = gy;
-    pctx.md = md;
-    pctx.sp = sp;
+    _point_ctx_init(&pctx, zlo, zhi, fmap, -1, phi, gx, gy, md, sp);
     double ulo[ROT_BUDGET + 2][MAX_UNCERTAIN_DIMS], uhi[ROT_BUDGET + 2][MAX_UNCERTAIN_DIMS];
     /* start from the two halves of the parallelepiped along the gradient */
     for (int li = 0; li < nl; li++) {
@@ -2361,16 +2378,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     int64_t fmap[MAX_UNCERTAIN_DIMS], loc[MAX_UNCERTAIN_DIMS];
     double zlom[MAX_UNCERTAIN_DIMS], zhim[MAX_UNCERTAIN_DIMS];
     point_ctx pctx;  /* sound.py: pt, with the sub-box and its free dimensions */
-    pctx.zlo = zlo;
-    pctx.zhi = zhi;
-    pctx.fmap = fmap;
-    pctx.nl = (int)ndim;
-    pctx.ndim = ndim;
-    pctx.phi = phi;
-    pctx.gx = gx;
-    pctx.gy = gy;
-    pctx.md = md;
-    pctx.sp = sp;
+    _point_ctx_init(&pctx, zlo, zhi, fmap, (int)ndim, phi, gx, gy, md, sp);
     while (top > 0) {
         top -= 1;
         memcpy(zlo, blo + top * ndim, sizeof(double) * ndim);
@@ -2454,18 +2462,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
             }
             pctx.nl = nl;
             if (nl < ndim) {
-                for (int64_t k = 0; k < nb; k++) {
-                    int64_t j = sp->bdim[k];
-                    if (j < 0)
-                        continue;
-                    if (loc[j] >= 0) {
-                        base0m[k] = sp->base0[k];
-                        bdimm[k] = loc[j];
-                    } else {
-                        base0m[k] = sp->base0[k] + sp->bhw[k] * zlo[j];
-                        bdimm[k] = -1;
-                    }
-                }
+                _fold_pinned(sp, zlo, loc, base0m, bdimm);
                 for (int li = 0; li < nl; li++) {
                     zlom[li] = zlo[fmap[li]];
                     zhim[li] = zhi[fmap[li]];
