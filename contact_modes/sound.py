@@ -1249,6 +1249,20 @@ def line_search(side, ref, L, fv, nsamp, phi, gx, gy, omega, kind, ctype, cidx, 
     return L
 
 
+def _free_dims(zlo, zhi, fmap, loc):
+    """The free (nonzero-width) dimensions of [zlo, zhi]: fmap[:nl] their indices, loc[i] the
+    local index of dimension i (-1: pinned). Returns nl."""
+    nl = 0
+    for i in range(zlo.shape[0]):
+        if zhi[i] > zlo[i]:
+            fmap[nl] = i
+            loc[i] = nl
+            nl += 1
+        else:
+            loc[i] = -1
+    return nl
+
+
 def _fold_pinned(base0, bdim, bhw, zlo, loc, base0m, bdimm):
     """A face's pinned dimensions (loc[j] < 0) folded into the base values base0m, the free
     ones renumbered to their local index loc[j] in bdimm (the face's compact duals)."""
@@ -1300,12 +1314,7 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
     sign = 1.0 if side == 0 else -1.0
     fmap = np.zeros(ndim, dtype=np.int64)
     loc = np.full(ndim, -1, dtype=np.int64)
-    nl = 0
-    for i in range(ndim):
-        if zhi[i] > zlo[i]:
-            fmap[nl] = i
-            loc[i] = nl
-            nl += 1
+    nl = _free_dims(zlo, zhi, fmap, loc)
     n = nl + 2
     # the gradient direction in z units (row l is d/du = d/dz * r)
     r = np.empty(nl)
@@ -1644,14 +1653,7 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
             cmask = rooti[9]
         else:
             flag[0] = 0
-            nl = 0
-            for i in range(ndim):
-                if zhi[i] > zlo[i]:
-                    fmap[nl] = i
-                    loc[i] = nl
-                    nl += 1
-                else:
-                    loc[i] = -1
+            nl = _free_dims(zlo, zhi, fmap, loc)
             if nl < ndim:
                 _fold_pinned(base0, bdim, bhw, zlo, loc, base0m, bdimm)
                 M = model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
@@ -2024,7 +2026,7 @@ def _maybe_jit():
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "_anchor", "_wm_tight", "point_cone", "_cand_dir", "_fold_pinned",
+                 "_anchor", "_wm_tight", "point_cone", "_cand_dir", "_free_dims", "_fold_pinned",
                  "_bisect_into", "_face_rot",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",

@@ -1997,6 +1997,17 @@ static int _cone_failed(const double *pc, int64_t boxes, int64_t *stats, double 
     return pc[6] == K_SPLIT ? R_UNCERTIFIED : R_EMPTY;
 }
 
+/* The caches of _topology (np.zeros in sound.py). */
+static void _zero_caches(dual *WC, dual *RC, dual *LC, int n)
+{
+    for (int q = 0; q < 6; q++)
+        d_const(0.0, n, &WC[q]);
+    for (int q = 0; q < 4; q++)
+        d_const(0.0, n, &RC[q]);
+    for (int q = 0; q < 3; q++)
+        d_const(0.0, n, &LC[q]);
+}
+
 /* sound.py pt with the sub-box [zlo, zhi] and its free dimensions fmap[:nl] (nl < 0: a rotated
  * sub-box, whose corners are not those of [zlo, zhi]). */
 static void _point_ctx_init(point_ctx *px, const double *zlo, const double *zhi,
@@ -2125,12 +2136,7 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
     double dum[MAX_UNCERTAIN_DIMS] = {0.0};
     double lo[MAX_UNCERTAIN_DIMS], hi[MAX_UNCERTAIN_DIMS], ua[MAX_UNCERTAIN_DIMS];
     dual M[NSLOT_ALL], WC[6], RC[4], LC[3], B;
-    for (int q = 0; q < 6; q++)
-        d_const(0.0, n, &WC[q]);
-    for (int q = 0; q < 4; q++)
-        d_const(0.0, n, &RC[q]);
-    for (int q = 0; q < 3; q++)
-        d_const(0.0, n, &LC[q]);
+    _zero_caches(WC, RC, LC, n);
     double U = -1e300;
     int64_t boxes = 0;
     int64_t nh = 0;
@@ -2357,12 +2363,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     double gmax[MAX_UNCERTAIN_DIMS];
     int mono[MAX_UNCERTAIN_DIMS];
     dual WC[6], RC[4], LC[3];
-    for (int q = 0; q < 6; q++)
-        d_const(0.0, n, &WC[q]);
-    for (int q = 0; q < 4; q++)
-        d_const(0.0, n, &RC[q]);
-    for (int q = 0; q < 3; q++)
-        d_const(0.0, n, &LC[q]);
+    _zero_caches(WC, RC, LC, n);
     dual M[NSLOT_ALL];
     dual A, Aout;
     /* a face's pinned dimensions have zero derivative rows throughout: the duals leave them
