@@ -1409,107 +1409,110 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
         stats[1] += 1
         if flag[0] != 0 or amode == 2:
             return 0, 0.0, boxes, 0, L
-        if amode == 1:
-            ub = B[0, 1]
-            split = hint if hint >= 0 else -1
-        else:
-            th_c = sign * B[n - 1, 0]
-            ua = np.empty(nl)
-            slack = 0.0
-            best = -1.0
-            split = -1
+        # a value-only enclosure (a straddling W_m) gives up, as does a centre direction 90 deg
+        # or more from the face's branch anchor pe: at a face point the sub-box's unwrapping
+        # (within 90 deg of its centre's) and the face's (within 180 deg of pe) then agree
+        if amode != 0:
+            return 0, 0.0, boxes, 0, L
+        th_c = sign * B[n - 1, 0]
+        if not abs(th_c - pe) < 0.5 * math.pi:
+            return 0, 0.0, boxes, 0, L
+        ua = np.empty(nl)
+        slack = 0.0
+        best = -1.0
+        split = -1
+        for m in range(nl):
+            ua[m], g = _anchor(B[m + 1, 0], B[m + 1, 1], lo[m], hi[m])
+            slack += g
+            w = max(abs(B[m + 1, 0]), abs(B[m + 1, 1]))
+            if w > best:
+                best = w
+                split = m
+        inside = True
+        for i in range(ndim):
+            z[i] = zlo[i]
+        for a_ in range(nl):
+            ya = y0[a_]
             for m in range(nl):
-                ua[m], g = _anchor(B[m + 1, 0], B[m + 1, 1], lo[m], hi[m])
-                slack += g
-                w = max(abs(B[m + 1, 0]), abs(B[m + 1, 1]))
-                if w > best:
-                    best = w
-                    split = m
-            inside = True
-            for i in range(ndim):
-                z[i] = zlo[i]
+                ya += Q[a_, m] * rad[m] * ua[m]
+            i = fmap[a_]
+            z[i] = ya
+            if ya < zlo[i] or ya > zhi[i]:
+                inside = False
+        af = point_candidate(z, pk, pp, 0, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                             along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns,
+                             nc)
+        if not math.isfinite(af):
+            return 0, 0.0, boxes, 0, L
+        vf = sign * (th_c + K._wrap(af - th_c))
+        if vf > L:
+            # f <= c: the exact edge at the face point nearest the anchor may raise L
             for a_ in range(nl):
-                ya = y0[a_]
-                for m in range(nl):
-                    ya += Q[a_, m] * rad[m] * ua[m]
                 i = fmap[a_]
-                z[i] = ya
-                if ya < zlo[i] or ya > zhi[i]:
-                    inside = False
-            af = point_candidate(z, pk, pp, 0, phi, gx, gy, omega, kind, ctype, cidx, eidx,
-                                 along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns,
-                                 nc)
-            if not math.isfinite(af):
-                return 0, 0.0, boxes, 0, L
-            vf = sign * (th_c + K._wrap(af - th_c))
-            if vf > L:
-                # f <= c: the exact edge at the face point nearest the anchor may raise L
-                for a_ in range(nl):
-                    i = fmap[a_]
-                    z[i] = min(max(z[i], zlo[i]), zhi[i])
-                at_vertex = True
-                for i in range(ndim):
-                    if abs(z[i]) != 1.0:
-                        at_vertex = False
-                if not at_vertex:
-                    point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
-                               snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
-                    if pc[6] != K.OK:
-                        return 0, 0.0, boxes, 0, L
-                    lf = ref + K._wrap(pc[0] - ref)
-                    ef = lf if side == 0 else lf + (pc[1] - pc[0])
-                    if sign * ef > L:
-                        L = sign * ef
-                        T = L + tol
-            if inside and vf > T:
-                return 0, 0.0, boxes, 0, L  # a better incumbent on the face: the axis search finds it
-            ub = min(B[0, 1], vf + slack)
-            if ub > T:
-                # the bound over the part within the face: with d_m = (u_m(z) - ua_m) / w_m,
-                # c(z) <= vf + sum_m max(B_m,lo d_m, B_m,hi d_m), a convex function of z, so its
-                # largest value over the face clipped to the image's bounding box (a superset)
-                # is at one of that box's corners
-                ubc = -1e300
-                for t in range(1 << nl):
-                    val = vf
-                    for m in range(nl):
-                        um = 0.0
-                        for a_ in range(nl):
-                            i = fmap[a_]
-                            if (t >> a_) & 1:
-                                ya = min(zhi[i], yc[a_] + ext[a_])
-                            else:
-                                ya = max(zlo[i], yc[a_] - ext[a_])
-                            um += Q[a_, m] * (ya - y0[a_])
-                        dm = (um / rad[m] - ua[m]) / (0.5 * (hi[m] - lo[m]))
-                        val += max(B[m + 1, 0] * dm, B[m + 1, 1] * dm)
-                    if val > ubc:
-                        ubc = val
-                if ubc < ub:
-                    ub = ubc
-            emax = 0.0
-            for a_ in range(nl):
-                emax = max(emax, ext[a_])
-            if not inside and vf > T and ub > T and emax > ROT_EXT:
-                # split the u dimension of the largest extent: the part near the boundary
-                # shrinks until it can be handed back
-                wbest = -1.0
-                for m in range(nl):
-                    if rad[m] * (hi[m] - lo[m]) > wbest:
-                        wbest = rad[m] * (hi[m] - lo[m])
-                        split = m
-            elif not inside and vf > T and ub > T:
-                if nh >= hlo.shape[0]:
+                z[i] = min(max(z[i], zlo[i]), zhi[i])
+            at_vertex = True
+            for i in range(ndim):
+                if abs(z[i]) != 1.0:
+                    at_vertex = False
+            if not at_vertex:
+                point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+                           snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
+                if pc[6] != K.OK:
                     return 0, 0.0, boxes, 0, L
-                for i in range(ndim):
-                    hlo[nh, i] = zlo[i]
-                    hhi[nh, i] = zhi[i]
-                for a_ in range(nl):
-                    i = fmap[a_]
-                    hlo[nh, i] = max(zlo[i], yc[a_] - ext[a_])
-                    hhi[nh, i] = min(zhi[i], yc[a_] + ext[a_])
-                nh += 1
-                continue
+                lf = ref + K._wrap(pc[0] - ref)
+                ef = lf if side == 0 else lf + (pc[1] - pc[0])
+                if sign * ef > L:
+                    L = sign * ef
+                    T = L + tol
+        if inside and vf > T:
+            return 0, 0.0, boxes, 0, L  # a better incumbent on the face: the axis search finds it
+        ub = min(B[0, 1], vf + slack)
+        if ub > T:
+            # the bound over the part within the face: with d_m = (u_m(z) - ua_m) / w_m,
+            # c(z) <= vf + sum_m max(B_m,lo d_m, B_m,hi d_m), a convex function of z, so its
+            # largest value over the face clipped to the image's bounding box (a superset)
+            # is at one of that box's corners
+            ubc = -1e300
+            for t in range(1 << nl):
+                val = vf
+                for m in range(nl):
+                    um = 0.0
+                    for a_ in range(nl):
+                        i = fmap[a_]
+                        if (t >> a_) & 1:
+                            ya = min(zhi[i], yc[a_] + ext[a_])
+                        else:
+                            ya = max(zlo[i], yc[a_] - ext[a_])
+                        um += Q[a_, m] * (ya - y0[a_])
+                    dm = (um / rad[m] - ua[m]) / (0.5 * (hi[m] - lo[m]))
+                    val += max(B[m + 1, 0] * dm, B[m + 1, 1] * dm)
+                if val > ubc:
+                    ubc = val
+            if ubc < ub:
+                ub = ubc
+        emax = 0.0
+        for a_ in range(nl):
+            emax = max(emax, ext[a_])
+        if not inside and vf > T and ub > T and emax > ROT_EXT:
+            # split the u dimension of the largest extent: the part near the boundary
+            # shrinks until it can be handed back
+            wbest = -1.0
+            for m in range(nl):
+                if rad[m] * (hi[m] - lo[m]) > wbest:
+                    wbest = rad[m] * (hi[m] - lo[m])
+                    split = m
+        elif not inside and vf > T and ub > T:
+            if nh >= hlo.shape[0]:
+                return 0, 0.0, boxes, 0, L
+            for i in range(ndim):
+                hlo[nh, i] = zlo[i]
+                hhi[nh, i] = zhi[i]
+            for a_ in range(nl):
+                i = fmap[a_]
+                hlo[nh, i] = max(zlo[i], yc[a_] - ext[a_])
+                hhi[nh, i] = min(zhi[i], yc[a_] + ext[a_])
+            nh += 1
+            continue
         if ub <= T:
             if ub > U:
                 U = ub

@@ -2180,125 +2180,126 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
         stats[1] += 1;
         if (flag != 0 || amode == 2)
             return 0;
+        /* a value-only enclosure (a straddling W_m) gives up, as does a centre direction 90 deg
+         * or more from the face's branch anchor: the branch argument needs both (sound.py) */
+        if (amode != 0)
+            return 0;
+        double th_c = sign * B.v[n - 1][0];
+        if (!(fabs(th_c - pe) < 0.5 * SB_PI))
+            return 0;
         double ub;
         int split;
-        if (amode == 1) {
-            ub = B.v[0][1];
-            split = hint >= 0 ? hint : -1;
-        } else {
-            double th_c = sign * B.v[n - 1][0];
-            double slack = 0.0;
-            double best = -1.0;
-            split = -1;
+        double slack = 0.0;
+        double best = -1.0;
+        split = -1;
+        for (int m = 0; m < nl; m++) {
+            double g;
+            ua[m] = _anchor(B.v[m + 1][0], B.v[m + 1][1], lo[m], hi[m], &g);
+            slack += g;
+            double a0 = fabs(B.v[m + 1][0]), a1 = fabs(B.v[m + 1][1]);
+            double w = PYMAX(a0, a1);
+            if (w > best) {
+                best = w;
+                split = m;
+            }
+        }
+        int inside = 1;
+        for (int64_t i = 0; i < ndim; i++)
+            z[i] = zlo[i];
+        for (int a = 0; a < nl; a++) {
+            double ya = y0[a];
+            for (int m = 0; m < nl; m++)
+                ya += Q[a][m] * rad[m] * ua[m];
+            int64_t i = fmap[a];
+            z[i] = ya;
+            if (ya < zlo[i] || ya > zhi[i])
+                inside = 0;
+        }
+        double af = point_candidate(z, pk, pp, 0.0, phi, gx, gy, md, sp);
+        if (!isfinite(af))
+            return 0;
+        double vf = sign * (th_c + k_wrap(af - th_c));
+        if (vf > L) {
+            /* f <= c: the exact edge at the face point nearest the anchor may raise L */
+            for (int a = 0; a < nl; a++) {
+                int64_t i = fmap[a];
+                z[i] = PYMIN(PYMAX(z[i], zlo[i]), zhi[i]);
+            }
+            int at_vertex = 1;
+            for (int64_t i = 0; i < ndim; i++) {
+                if (fabs(z[i]) != 1.0)
+                    at_vertex = 0;
+            }
+            if (!at_vertex) {
+                double pc[8] = {0.0};
+                point_cone(z, phi, gx, gy, md, sp, pc);
+                if (pc[6] != K_OK)
+                    return 0;
+                double lf = ref + k_wrap(pc[0] - ref);
+                double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
+                if (sign * ef > L) {
+                    L = sign * ef;
+                    *Lp = L;
+                    T = L + tol;
+                }
+            }
+        }
+        if (inside && vf > T)
+            return 0;  /* a better incumbent on the face: the axis search finds it */
+        ub = PYMIN(B.v[0][1], vf + slack);
+        if (ub > T) {
+            /* the bound over the part within the face: with d_m = (u_m(z) - ua_m) / w_m,
+             * c(z) <= vf + sum_m max(B_m,lo d_m, B_m,hi d_m), a convex function of z, so
+             * its largest value over the face clipped to the image's bounding box (a
+             * superset) is at one of that box's corners */
+            double ubc = -1e300;
+            for (int t = 0; t < (1 << nl); t++) {
+                double val = vf;
+                for (int m = 0; m < nl; m++) {
+                    double um = 0.0;
+                    for (int a = 0; a < nl; a++) {
+                        int64_t i = fmap[a];
+                        double ya = ((t >> a) & 1) ? PYMIN(zhi[i], yc[a] + ext[a])
+                                                   : PYMAX(zlo[i], yc[a] - ext[a]);
+                        um += Q[a][m] * (ya - y0[a]);
+                    }
+                    double dm = (um / rad[m] - ua[m]) / (0.5 * (hi[m] - lo[m]));
+                    double p0 = B.v[m + 1][0] * dm, p1 = B.v[m + 1][1] * dm;
+                    val += PYMAX(p0, p1);
+                }
+                if (val > ubc)
+                    ubc = val;
+            }
+            if (ubc < ub)
+                ub = ubc;
+        }
+        double emax = 0.0;
+        for (int a = 0; a < nl; a++)
+            emax = PYMAX(emax, ext[a]);
+        if (!inside && vf > T && ub > T && emax > ROT_EXT) {
+            /* split the u dimension of the largest extent: the part near the boundary
+             * shrinks until it can be handed back */
+            double wbest = -1.0;
             for (int m = 0; m < nl; m++) {
-                double g;
-                ua[m] = _anchor(B.v[m + 1][0], B.v[m + 1][1], lo[m], hi[m], &g);
-                slack += g;
-                double a0 = fabs(B.v[m + 1][0]), a1 = fabs(B.v[m + 1][1]);
-                double w = PYMAX(a0, a1);
-                if (w > best) {
-                    best = w;
+                if (rad[m] * (hi[m] - lo[m]) > wbest) {
+                    wbest = rad[m] * (hi[m] - lo[m]);
                     split = m;
                 }
             }
-            int inside = 1;
-            for (int64_t i = 0; i < ndim; i++)
-                z[i] = zlo[i];
-            for (int a = 0; a < nl; a++) {
-                double ya = y0[a];
-                for (int m = 0; m < nl; m++)
-                    ya += Q[a][m] * rad[m] * ua[m];
-                int64_t i = fmap[a];
-                z[i] = ya;
-                if (ya < zlo[i] || ya > zhi[i])
-                    inside = 0;
-            }
-            double af = point_candidate(z, pk, pp, 0.0, phi, gx, gy, md, sp);
-            if (!isfinite(af))
+        } else if (!inside && vf > T && ub > T) {
+            if (nh >= ROT_HAND)
                 return 0;
-            double vf = sign * (th_c + k_wrap(af - th_c));
-            if (vf > L) {
-                /* f <= c: the exact edge at the face point nearest the anchor may raise L */
-                for (int a = 0; a < nl; a++) {
-                    int64_t i = fmap[a];
-                    z[i] = PYMIN(PYMAX(z[i], zlo[i]), zhi[i]);
-                }
-                int at_vertex = 1;
-                for (int64_t i = 0; i < ndim; i++) {
-                    if (fabs(z[i]) != 1.0)
-                        at_vertex = 0;
-                }
-                if (!at_vertex) {
-                    double pc[8] = {0.0};
-                    point_cone(z, phi, gx, gy, md, sp, pc);
-                    if (pc[6] != K_OK)
-                        return 0;
-                    double lf = ref + k_wrap(pc[0] - ref);
-                    double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
-                    if (sign * ef > L) {
-                        L = sign * ef;
-                        *Lp = L;
-                        T = L + tol;
-                    }
-                }
+            for (int64_t i = 0; i < ndim; i++) {
+                hlo[nh * ndim + i] = zlo[i];
+                hhi[nh * ndim + i] = zhi[i];
             }
-            if (inside && vf > T)
-                return 0;  /* a better incumbent on the face: the axis search finds it */
-            ub = PYMIN(B.v[0][1], vf + slack);
-            if (ub > T) {
-                /* the bound over the part within the face: with d_m = (u_m(z) - ua_m) / w_m,
-                 * c(z) <= vf + sum_m max(B_m,lo d_m, B_m,hi d_m), a convex function of z, so
-                 * its largest value over the face clipped to the image's bounding box (a
-                 * superset) is at one of that box's corners */
-                double ubc = -1e300;
-                for (int t = 0; t < (1 << nl); t++) {
-                    double val = vf;
-                    for (int m = 0; m < nl; m++) {
-                        double um = 0.0;
-                        for (int a = 0; a < nl; a++) {
-                            int64_t i = fmap[a];
-                            double ya = ((t >> a) & 1) ? PYMIN(zhi[i], yc[a] + ext[a])
-                                                       : PYMAX(zlo[i], yc[a] - ext[a]);
-                            um += Q[a][m] * (ya - y0[a]);
-                        }
-                        double dm = (um / rad[m] - ua[m]) / (0.5 * (hi[m] - lo[m]));
-                        double p0 = B.v[m + 1][0] * dm, p1 = B.v[m + 1][1] * dm;
-                        val += PYMAX(p0, p1);
-                    }
-                    if (val > ubc)
-                        ubc = val;
-                }
-                if (ubc < ub)
-                    ub = ubc;
+            for (int a = 0; a < nl; a++) {
+                int64_t i = fmap[a];
+                hlo[nh * ndim + i] = PYMAX(zlo[i], yc[a] - ext[a]);
+                hhi[nh * ndim + i] = PYMIN(zhi[i], yc[a] + ext[a]);
             }
-            double emax = 0.0;
-            for (int a = 0; a < nl; a++)
-                emax = PYMAX(emax, ext[a]);
-            if (!inside && vf > T && ub > T && emax > ROT_EXT) {
-                /* split the u dimension of the largest extent: the part near the boundary
-                 * shrinks until it can be handed back */
-                double wbest = -1.0;
-                for (int m = 0; m < nl; m++) {
-                    if (rad[m] * (hi[m] - lo[m]) > wbest) {
-                        wbest = rad[m] * (hi[m] - lo[m]);
-                        split = m;
-                    }
-                }
-            } else if (!inside && vf > T && ub > T) {
-                if (nh >= ROT_HAND)
-                    return 0;
-                for (int64_t i = 0; i < ndim; i++) {
-                    hlo[nh * ndim + i] = zlo[i];
-                    hhi[nh * ndim + i] = zhi[i];
-                }
-                for (int a = 0; a < nl; a++) {
-                    int64_t i = fmap[a];
-                    hlo[nh * ndim + i] = PYMAX(zlo[i], yc[a] - ext[a]);
-                    hhi[nh * ndim + i] = PYMIN(zhi[i], yc[a] + ext[a]);
-                }
-                nh += 1;
-                continue;
-            }
+            nh += 1;
+            continue;
         }
         if (ub <= T) {
             if (ub > U)
