@@ -1404,15 +1404,14 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
         stats[1] += 1
         if flag[0] != 0:
             return 0, 0.0, boxes, 0, L
-        B, amode, hint = cand_angle(M, pk, pp, 1, 0, omega, ik, pe, sign, flag, WC, RC, LC, 0,
-                                    zlo, zhi, fmap, -1, pt)
+        B, amode, _ = cand_angle(M, pk, pp, 1, 0, omega, ik, pe, sign, flag, WC, RC, LC, 0,
+                                 zlo, zhi, fmap, -1, pt)
         stats[1] += 1
-        if flag[0] != 0 or amode == 2:
-            return 0, 0.0, boxes, 0, L
-        # a value-only enclosure (a straddling W_m) gives up, as does a centre direction 90 deg
-        # or more from the face's branch anchor pe: at a face point the sub-box's unwrapping
-        # (within 90 deg of its centre's) and the face's (within 180 deg of pe) then agree
-        if amode != 0:
+        # an enclosure that failed or holds only values (a straddling W_m) gives up, as does a
+        # centre direction 90 deg or more from the face's branch anchor pe: at a face point the
+        # sub-box's unwrapping (within 90 deg of its centre's) and the face's (within 180 deg of
+        # pe) then agree
+        if flag[0] != 0 or amode != 0:
             return 0, 0.0, boxes, 0, L
         th_c = sign * B[n - 1, 0]
         if not abs(th_c - pe) < 0.5 * math.pi:

@@ -2178,11 +2178,10 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
         cand_angle(M, pk, pp, 1, 0.0, omega, ik, pe, sign, n, &flag, WC, RC, LC, 0, &pctx, &B,
                    &amode, &hint);
         stats[1] += 1;
-        if (flag != 0 || amode == 2)
-            return 0;
-        /* a value-only enclosure (a straddling W_m) gives up, as does a centre direction 90 deg
-         * or more from the face's branch anchor: the branch argument needs both (sound.py) */
-        if (amode != 0)
+        /* an enclosure that failed or holds only values (a straddling W_m) gives up, as does a
+         * centre direction 90 deg or more from the face's branch anchor: the branch argument
+         * needs both (sound.py) */
+        if (flag != 0 || amode != 0)
             return 0;
         double th_c = sign * B.v[n - 1][0];
         if (!(fabs(th_c - pe) < 0.5 * SB_PI))
