@@ -250,7 +250,7 @@ def _uncertain_case(rng: np.random.Generator, kind: str) -> tuple[dict, float]:
     return d, phi
 
 
-N_RANDOM = 6  # per kind
+N_RANDOM = 40  # per kind (240 scenarios; about 10 s)
 
 
 @pytest.fixture(scope="module")
