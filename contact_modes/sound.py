@@ -1289,6 +1289,30 @@ def _bisect_into(blo, bhi, top, zlo, zhi, d):
     blo[top + 1, d] = mid
 
 
+def _edge_at(z, side, ref, L, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
+             snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc):
+    """The incumbent L (f units: lo for side 0, -hi for side 1, unwrapped near ref, rad) raised
+    by the exact edge at the box point z. A box vertex is skipped: its cone is one of the vertex
+    cones, whose edges are already in L0 <= L. Returns (False when z's cone is not OK, its
+    status then in pc[6]; L); pc (8,) holds z's cone."""
+    at_vertex = True
+    for i in range(z.shape[0]):
+        if abs(z[i]) != 1.0:
+            at_vertex = False
+    if at_vertex:
+        return True, L
+    point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+               kappa, base0, bdim, bhw, nv, ns, nc, pc)
+    if pc[6] != K.OK:
+        return False, L
+    lf = ref + K._wrap(pc[0] - ref)
+    ef = lf if side == 0 else lf + (pc[1] - pc[0])
+    sign = 1.0 if side == 0 else -1.0
+    if sign * ef > L:
+        L = sign * ef
+    return True, L
+
+
 def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, omega, kind, ctype,
               cidx, eidx, along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
               pt, stats, hlo, hhi):
@@ -1449,20 +1473,12 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
             for a_ in range(nl):
                 i = fmap[a_]
                 z[i] = min(max(z[i], zlo[i]), zhi[i])
-            at_vertex = True
-            for i in range(ndim):
-                if abs(z[i]) != 1.0:
-                    at_vertex = False
-            if not at_vertex:
-                point_cone(z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide,
-                           snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc, pc)
-                if pc[6] != K.OK:
-                    return 0, 0.0, boxes, 0, L
-                lf = ref + K._wrap(pc[0] - ref)
-                ef = lf if side == 0 else lf + (pc[1] - pc[0])
-                if sign * ef > L:
-                    L = sign * ef
-                    T = L + tol
+            ok, L = _edge_at(z, side, ref, L, phi, gx, gy, omega, kind, ctype, cidx, eidx,
+                             along, slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns,
+                             nc, pc)
+            if not ok:
+                return 0, 0.0, boxes, 0, L
+            T = L + tol
         if inside and vf > T:
             return 0, 0.0, boxes, 0, L  # a better incumbent on the face: the axis search finds it
         ub = min(B[0, 1], vf + slack)
@@ -1861,27 +1877,12 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                     # candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L
                     if nj == 1 and not vf > L:
                         continue
-                    # a box vertex: its exact cone is one of the vertex cones, so its edge
-                    # is already in L0 <= L
-                    at_vertex = True
-                    for i in range(ndim):
-                        if abs(zf[i]) != 1.0:
-                            at_vertex = False
-                    if at_vertex:
-                        continue
-                    point_cone(zf, phi, gx, gy, omega, kind, ctype, cidx, eidx, along,
-                               slide, snormal, fingers, kappa, base0, bdim, bhw, nv, ns, nc,
-                               pc)
-                    if pc[6] == K.SPLIT:
+                    ok, L = _edge_at(zf, side, ref, L, phi, gx, gy, omega, kind, ctype, cidx,
+                                     eidx, along, slide, snormal, fingers, kappa, base0, bdim,
+                                     bhw, nv, ns, nc, pc)
+                    if not ok:
                         stats[0] += boxes
-                        return R_UNCERTIFIED, pc[6]
-                    if pc[6] != K.OK:
-                        stats[0] += boxes
-                        return R_EMPTY, pc[6]
-                    lf = ref + K._wrap(pc[0] - ref)
-                    ef = lf if side == 0 else lf + (pc[1] - pc[0])
-                    if sign * ef > L:
-                        L = sign * ef
+                        return (R_UNCERTIFIED if pc[6] == K.SPLIT else R_EMPTY), pc[6]
                 if not good or ub < -1e299:
                     ub = 1e300
         if boxes == 1 and not reduce and ub > L + tol and fv.shape[0] > 0:
@@ -2028,8 +2029,8 @@ def _maybe_jit():
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "_anchor", "_wm_tight", "point_cone", "_cand_dir", "_free_dims", "_fold_pinned",
-                 "_bisect_into", "_face_rot",
+                 "_anchor", "_wm_tight", "point_cone", "_edge_at", "_cand_dir", "_free_dims",
+                 "_fold_pinned", "_bisect_into", "_face_rot",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",
                  "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

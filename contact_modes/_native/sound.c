@@ -2045,6 +2045,30 @@ static void _fold_pinned(const k_sound *sp, const double *zlo, const int64_t *lo
     }
 }
 
+/* The incumbent *L (f units, sound.py _edge_at) raised by the exact edge at the box point z,
+ * skipped at a box vertex (its cone is a vertex cone, its edge already in L0 <= L). Returns 0
+ * when z's cone is not OK (its status in pc[6]), else 1; pc (8) holds z's cone. */
+static int _edge_at(const double *z, int64_t ndim, int side, double ref, double *L, double phi,
+                    double gx, double gy, const k_mode *md, const k_sound *sp, double *pc)
+{
+    int at_vertex = 1;
+    for (int64_t i = 0; i < ndim; i++) {
+        if (fabs(z[i]) != 1.0)
+            at_vertex = 0;
+    }
+    if (at_vertex)
+        return 1;
+    point_cone(z, phi, gx, gy, md, sp, pc);
+    if (pc[6] != K_OK)
+        return 0;
+    double lf = ref + k_wrap(pc[0] - ref);
+    double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
+    double sign = side == 0 ? 1.0 : -1.0;
+    if (sign * ef > *L)
+        *L = sign * ef;
+    return 1;
+}
+
 /* Bound the candidate pk (arc psi pp, branch pe) over a face [zlo, zhi] in coordinates turned to
  * its gradient (sound.py _face_rot): returns 1 certified (*u the largest bound of a pruned
  * sub-box, hlo/hhi rows 0..*nh-1 the axis boxes handed back) or 0 gave up; *boxes its sub-boxes,
@@ -2224,24 +2248,11 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
                 int64_t i = fmap[a];
                 z[i] = PYMIN(PYMAX(z[i], zlo[i]), zhi[i]);
             }
-            int at_vertex = 1;
-            for (int64_t i = 0; i < ndim; i++) {
-                if (fabs(z[i]) != 1.0)
-                    at_vertex = 0;
-            }
-            if (!at_vertex) {
-                double pc[8] = {0.0};
-                point_cone(z, phi, gx, gy, md, sp, pc);
-                if (pc[6] != K_OK)
-                    return 0;
-                double lf = ref + k_wrap(pc[0] - ref);
-                double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
-                if (sign * ef > L) {
-                    L = sign * ef;
-                    *Lp = L;
-                    T = L + tol;
-                }
-            }
+            double pc[8] = {0.0};
+            if (!_edge_at(z, ndim, side, ref, &L, phi, gx, gy, md, sp, pc))
+                return 0;
+            *Lp = L;
+            T = L + tol;
         }
         if (inside && vf > T)
             return 0;  /* a better incumbent on the face: the axis search finds it */
@@ -2694,21 +2705,8 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                      * candidate, f <= c on the box, so f(zf) <= vf: no better unless vf > L */
                     if (nj == 1 && !(vf > L))
                         continue;
-                    /* a box vertex: its cone is a vertex cone, its edge already in L */
-                    int at_vertex = 1;
-                    for (int64_t i = 0; i < ndim; i++) {
-                        if (fabs(zf[i]) != 1.0)
-                            at_vertex = 0;
-                    }
-                    if (at_vertex)
-                        continue;
-                    point_cone(zf, phi, gx, gy, md, sp, pc);
-                    if (pc[6] != K_OK)
+                    if (!_edge_at(zf, ndim, side, ref, &L, phi, gx, gy, md, sp, pc))
                         return _cone_failed(pc, boxes, stats, bound);
-                    double lf = ref + k_wrap(pc[0] - ref);
-                    double ef = side == 0 ? lf : lf + (pc[1] - pc[0]);
-                    if (sign * ef > L)
-                        L = sign * ef;
                 }
                 if (!good || ub < -1e299)
                     ub = 1e300;
