@@ -2048,8 +2048,9 @@ static void _fold_pinned(const k_sound *sp, const double *zlo, const int64_t *lo
 /* The incumbent *L (f units, sound.py _edge_at) raised by the exact edge at the box point z,
  * skipped at a box vertex (its cone is a vertex cone, its edge already in L0 <= L). Returns 0
  * when z's cone is not OK (its status in pc[6]), else 1; pc (8) holds z's cone. */
-static int _edge_at(const double *z, int64_t ndim, int side, double ref, double *L, double phi,
-                    double gx, double gy, const k_mode *md, const k_sound *sp, double *pc)
+static inline int _edge_at(const double *z, int64_t ndim, int side, double ref, double *L,
+                           double phi, double gx, double gy, const k_mode *md,
+                           const k_sound *sp, double *pc)
 {
     int at_vertex = 1;
     for (int64_t i = 0; i < ndim; i++) {
