@@ -1399,6 +1399,7 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
     nh = 0
     T = L + tol
     ext = np.empty(nl)
+    ua = np.empty(nl)  # the anchor in a sub-box's u coordinates
     while top > 0:
         top -= 1
         boxes += 1
@@ -1440,7 +1441,6 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
         th_c = sign * B[n - 1, 0]
         if not abs(th_c - pe) < 0.5 * math.pi:
             return 0, 0.0, boxes, 0, L
-        ua = np.empty(nl)
         slack = 0.0
         best = -1.0
         split = -1
