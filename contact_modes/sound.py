@@ -744,6 +744,24 @@ def point_wm(z, kd, ps, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slid
     return wm if ok else math.nan
 
 
+def point_end_vec(z, kd, ps, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                  fingers, kappa, base0, bdim, bhw, nv, ns, nc):
+    """The direction vector k e - W_xy of the arc point at psi (an arc end, or a fixed psi for
+    kd = C_TAN) at the box point z, in floats, with k = omega W_m / kappa^2 of either sign: the
+    formulas of point_candidate before its atan2. (defined, d_x, d_y)."""
+    L = np.empty((4, 3))
+    st, it1, it3, _, _, _, _, _ = _point_loads(
+        z, phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers, kappa,
+        base0, bdim, bhw, nv, ns, nc, L)
+    if st != K.OK:
+        return False, 0.0, 0.0
+    ok, wx, wy, wm = _point_arc(L, it1, it3, kd, ps)
+    if not ok:
+        return False, 0.0, 0.0
+    k = wm * omega / (kappa * kappa)
+    return True, k * L[3, 0] - wx, k * L[3, 1] - wy
+
+
 def _anchor(glo, ghi, lo, hi):
     """Where along one dimension [lo, hi] of a sub-box to evaluate a function to bound it from
     above, given its derivative interval [glo, ghi] per unit of the local coordinate, and the
@@ -946,13 +964,76 @@ def _turn_rows(A, k, M, wx, wy, dx, dy, sign):
     return _tighten(out)
 
 
+def _thr_bound(T, sg, dmax):
+    """T + asin(sg / dmax) for sg <= 0 (T when dmax is not a positive finite number)."""
+    if not (dmax > 0.0 and dmax < 1e300):
+        return T
+    q = sg / dmax
+    if q < -1.0:
+        q = -1.0
+    return T + math.asin(q)
+
+
+def _thr_test(A, M, wq, kd, ps, kscale, sign, T, zlo, zhi, fmap, nl, pt):
+    """The threshold test of an arc point's candidate (an end or a fixed psi) over a sub-box
+    (docs/robust-cones.md, threshold test): with u_T the direction at sign * T and
+    s(z) = sign * cross(u_T, k e - W_xy), k = omega W_m / kappa^2 of either sign (an analytic
+    function on the whole sub-box), s <= 0 on the sub-box and the candidate's angle enclosure A
+    within (T - pi, T + pi) give sign * angle <= T at every admissible point. s <= 0 is shown
+    by its value enclosure, or by its exact value at the face point its derivative rows select
+    plus the mean value slack of the others, at most sg < 0; with |d| <= dmax on the sub-box,
+    the candidate is then at most T + asin(sg / dmax). Returns (shown, that bound).
+    wq: the arc point's wrench duals (rows over the free dimensions fmap[:nl]); pt:
+    point_end_vec's arguments after ps."""
+    if not (A[0, 0] > T - math.pi and A[0, 1] < T + math.pi):
+        return False, T
+    th = sign * T
+    ux = math.cos(th)
+    uy = math.sin(th)
+    k = d_scale(wq[2], kscale)
+    a = d_sub(d_scale(M[S_E + 1], sign * ux), d_scale(M[S_E], sign * uy))
+    b = d_sub(d_scale(wq[1], sign * ux), d_scale(wq[0], sign * uy))
+    sv = d_sub(d_mul(k, a), b)
+    # |d| <= dmax on the sub-box; then s <= sg < 0 gives sign * angle <= T + asin(sg / dmax)
+    p1, p2 = _imul(k[0, 0], k[0, 1], M[S_E, 0, 0], M[S_E, 0, 1])
+    p3, p4 = _imul(k[0, 0], k[0, 1], M[S_E + 1, 0, 0], M[S_E + 1, 0, 1])
+    xlo = p1 - wq[0, 0, 1]
+    xhi = p2 - wq[0, 0, 0]
+    ylo = p3 - wq[1, 0, 1]
+    yhi = p4 - wq[1, 0, 0]
+    dmax = math.hypot(max(abs(xlo), abs(xhi)), max(abs(ylo), abs(yhi)))
+    if sv[0, 1] <= 0.0:
+        return True, _thr_bound(T, sv[0, 1], dmax)
+    n = sv.shape[0]
+    if not sv[n - 1, 0] < 0.0 or nl < 0:  # nl < 0: no axis sub-box to anchor in
+        return False, T
+    ndim = zlo.shape[0]
+    zf = np.empty(ndim)
+    for i in range(ndim):
+        zf[i] = zlo[i]
+    slack = 0.0
+    for li in range(nl):
+        i = fmap[li]
+        zf[i], g = _anchor(sv[li + 1, 0], sv[li + 1, 1], zlo[i], zhi[i])
+        slack += g
+    ok, dx, dy = point_end_vec(zf, kd, ps, *pt)
+    if not ok:
+        return False, T
+    sf = sign * (ux * dy - uy * dx)
+    if not sf + slack <= 0.0:
+        return False, T
+    return True, _thr_bound(T, sf + slack, dmax)
+
+
 def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached, zlo, zhi, fmap,
                nl, pt):
     """sign * (unwrapped angle) of candidate kd over the sub-box, on the branch of e_a at the
     centre, and a mode: 0 value and derivative enclosures valid; 1 only the value enclosure is
     valid, and only over the part of the sub-box where the arc point is admissible (it straddles
-    W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint)."""
+    W_m = 0 there); 2 the arc point is inadmissible on the whole sub-box (no constraint).
+    Fourth item: an arc point's wrench duals W_x, W_y, W_m (for _thr_test; zeros otherwise)."""
     n = M.shape[1]
+    wq = np.zeros((3, n, 2))
     if kd == C_ROOT or kd == C_SLIDE:
         if (cached & 2) != 0 and kd == C_ROOT:
             ib = 0 if br > 0 else 1
@@ -961,7 +1042,7 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
         else:
             dx, dy = _cand_dir(M, kd, ps, kw, br, omega, ik, flag)
         if flag[0] != 0:
-            return d_const(0.0, n), 0, -1
+            return d_const(0.0, n), 0, -1, wq
         f1 = np.zeros(1, dtype=np.int64)
         A = _angle_at(dx, dy, e_a, sign, f1)
         if kd == C_ROOT:
@@ -973,11 +1054,11 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
                 B = root_angle(M, ex, ey, delta, br, e_a, sign, f3)
             if f3[0] == 0:
                 if f1[0] == 0:
-                    return d_meet(A, B), 0, -1
-                return B, 0, -1
+                    return d_meet(A, B), 0, -1, wq
+                return B, 0, -1, wq
         if f1[0] == 0:
-            return A, 0, -1
-        return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
+            return A, 0, -1, wq
+        return _angle_rect(dx, dy, e_a, sign, flag), 1, -1, wq
     cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
     sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
     if (cached & 1) != 0 and kd == C_END0:
@@ -993,10 +1074,13 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
         if flag[0] == 0:
             _wm_tight(wm, kd, ps, zlo, zhi, fmap, nl, pt)
     if flag[0] != 0:
-        return d_const(0.0, n), 0, -1
+        return d_const(0.0, n), 0, -1, wq
+    wq[0] = wx
+    wq[1] = wy
+    wq[2] = wm
     k = d_scale(wm, omega * ik)
     if not k[0, 1] > 0.0:
-        return d_const(-1e300, n), 2, -1
+        return d_const(-1e300, n), 2, -1, wq
     if not k[0, 0] > 0.0:
         # Straddles the admissibility switch W_m = 0: bound only the admissible part, k >= 0.
         # For fixed e and W the direction of k e - W turns monotonically with k (a point moving
@@ -1016,7 +1100,7 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
         nrm = math.hypot(ax, ay)
         if not nrm > 0.0:
             flag[0] = 1
-            return d_const(0.0, n), 0, hint
+            return d_const(0.0, n), 0, hint, wq
         ax /= nrm
         ay /= nrm
         th_a = e_a + K._wrap(math.atan2(ay, ax) - e_a)
@@ -1026,7 +1110,7 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
                        th_a, e_a, sign, flag)
         A[0, 0] = min(A[0, 0], B[0, 0])
         A[0, 1] = max(A[0, 1], B[0, 1])
-        return A, 1, hint
+        return A, 1, hint, wq
     dx = d_sub(d_mul(k, M[S_E]), wx)
     dy = d_sub(d_mul(k, M[S_E + 1]), wy)
     ax = dx[n - 1, 0]
@@ -1034,7 +1118,7 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
     nrm = math.hypot(ax, ay)
     if not nrm > 0.0:
         flag[0] = 1
-        return d_const(0.0, n), 0, -1
+        return d_const(0.0, n), 0, -1, wq
     ax /= nrm
     ay /= nrm
     th_a = e_a + K._wrap(math.atan2(ay, ax) - e_a)
@@ -1047,12 +1131,12 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
     vy = d_sub(M[S_E + 1], d_mul(wy, iw))
     B = angle_dual(vx, vy, ax, ay, th_a, sign, f2)
     if f1[0] != 0 and f2[0] != 0:
-        return _angle_rect(dx, dy, e_a, sign, flag), 1, -1
+        return _angle_rect(dx, dy, e_a, sign, flag), 1, -1, wq
     if f1[0] != 0:
-        return _turn_rows(B, k, M, wx, wy, dx, dy, sign), 0, -1
+        return _turn_rows(B, k, M, wx, wy, dx, dy, sign), 0, -1, wq
     if f2[0] != 0:
-        return _turn_rows(A, k, M, wx, wy, dx, dy, sign), 0, -1
-    return _turn_rows(d_meet(A, B), k, M, wx, wy, dx, dy, sign), 0, -1
+        return _turn_rows(A, k, M, wx, wy, dx, dy, sign), 0, -1, wq
+    return _turn_rows(d_meet(A, B), k, M, wx, wy, dx, dy, sign), 0, -1, wq
 
 
 def _angle_rect(dx, dy, e_a, sign, flag):
@@ -1429,8 +1513,8 @@ def _face_rot(A, side, ref, L, tol, budget, pk, pp, pe, zlo, zhi, phi, gx, gy, o
         stats[1] += 1
         if flag[0] != 0:
             return 0, 0.0, boxes, 0, L
-        B, amode, _ = cand_angle(M, pk, pp, 1, 0, omega, ik, pe, sign, flag, WC, RC, LC, 0,
-                                 zlo, zhi, fmap, -1, pt)
+        B, amode, _, _ = cand_angle(M, pk, pp, 1, 0, omega, ik, pe, sign, flag, WC, RC, LC, 0,
+                                    zlo, zhi, fmap, -1, pt)
         stats[1] += 1
         # an enclosure that failed or holds only values (a straddling W_m) gives up, as does a
         # centre direction 90 deg or more from the face's branch anchor pe: at a face point the
@@ -1777,9 +1861,9 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                 best_w = -1.0
                 for q in range(nj):
                     kq = jk[q]
-                    A, amode, hint = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign,
-                                                 flag, WC, RC, LC, cmask, zlo, zhi, fmap, nl,
-                                                 pt)
+                    A, amode, hint, wq = cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a,
+                                                     sign, flag, WC, RC, LC, cmask, zlo, zhi,
+                                                     fmap, nl, pt)
                     if flag[0] != 0:
                         good = False
                         break
@@ -1798,6 +1882,13 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                             good = False  # admissible on the face (it was on its box)
                             break
                         continue  # inadmissible on the whole sub-box: not needed
+                    arc = kq == C_END0 or kq == C_END1 or kq == C_TAN
+                    if amode == 1 and arc and A[0, 1] > L + tol:
+                        shown, ut = _thr_test(A, M, wq, kq, jp[q], omega * ik, sign, L + tol,
+                                              zlo, zhi, fmap, nl, pt)
+                        if shown:
+                            ub = max(ub, ut)  # settled: no need to shrink W_m's range
+                            continue
                     if amode == 1:
                         ub = max(ub, A[0, 1])  # value enclosure over the admissible part
                         if hint >= 0 and zhi[hint] - zlo[hint] > 1e-6 and best_w < 1e6:
@@ -1871,6 +1962,11 @@ def edge_bound(side, ref, L0, tol, budget, phi, gx, gy, omega, kind, ctype, cidx
                                 two = va + pn * (us + 1.0)
                             two = max(two, max(va, vb))
                             ubq = min(ubq, two)
+                    if arc and ubq > L + tol:
+                        shown, ut = _thr_test(A, M, wq, kq, jp[q], omega * ik, sign, L + tol,
+                                              zlo, zhi, fmap, nl, pt)
+                        if shown:
+                            ubq = ut
                     if ubq > ub:
                         ub = ubq
                     # the exact edge at the face point improves the lower bound; with one
@@ -2029,7 +2125,8 @@ def _maybe_jit():
                  "psi_W", "psi_point", "psi_vform",
                  "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "_anchor", "_wm_tight", "point_cone", "_edge_at", "_cand_dir", "_free_dims",
+                 "point_end_vec", "_anchor", "_thr_bound", "_thr_test", "_wm_tight",
+                 "point_cone", "_edge_at", "_cand_dir", "_free_dims",
                  "_fold_pinned", "_bisect_into", "_face_rot",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
                  "_centre_branch", "_topology",

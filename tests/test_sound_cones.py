@@ -358,9 +358,9 @@ def test_a_faces_compact_duals_are_the_rows_of_the_full_ones(s2, deg):
     for M, fmap in ((Mf, np.arange(5)), (Mc, free)):
         n = M.shape[1]
         WC, RC, LC = np.zeros((6, n, 2)), np.zeros((4, n, 2)), np.zeros((3, n, 2))
-        A, amode, _ = SB.cand_angle(M, SB.C_END0, pc[3], 1, 0, omega, ik, pc[0], 1.0, flag, WC,
-                                    RC, LC, 0, zlo, zhi, np.asarray(fmap, dtype=np.int64),
-                                    len(fmap), pt)
+        A, amode, _, _ = SB.cand_angle(M, SB.C_END0, pc[3], 1, 0, omega, ik, pc[0], 1.0, flag,
+                                       WC, RC, LC, 0, zlo, zhi,
+                                       np.asarray(fmap, dtype=np.int64), len(fmap), pt)
         assert flag[0] == 0 and amode == 0
         outs.append(A)
     np.testing.assert_array_equal(outs[1], outs[0][rows_f])
@@ -415,6 +415,88 @@ def test_corner_bounds_of_a_straddling_wm_enclose_it_and_narrow_it(s1, s2, name,
                 if np.isfinite(v):
                     assert wm[0, 0] - 1e-12 <= v <= wm[0, 1] + 1e-12, (name, z, v, wm[0])
     assert straddled >= 10 and narrowed >= straddled // 2, (straddled, narrowed)
+
+
+# ------------------------------------------------------------------------------------------
+# the threshold test of an arc point's candidate (docs/robust-cones.md, section 2)
+# ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name, lo_deg, hi_deg", [("s1", 60.0, 90.0), ("s2", 70.0, 85.0)])
+def test_the_threshold_test_never_passes_below_an_admissible_point(s1, s2, name, lo_deg,
+                                                                   hi_deg):
+    """_thr_test says "sign * angle <= T at every admissible point of the sub-box". Over random
+    sub-boxes, both arc ends and both edges, the candidate at 400 random points (point_candidate
+    and point_wm, the closed forms in floats) gives its sampled worst case v over the admissible
+    ones: the test must fail for T = v - 0.01 deg (a sampled point lies above: passing would be
+    unsound). It must pass for T = v + 1 deg in half the boxes, and, where the end straddles
+    W_m = 0 and the hull of its angle (all that is known there) reaches above T = v + 4 deg, in
+    some of them (measured: 4 of 19 on S1, 7 of 88 on S2)."""
+    import contact_modes.sound as SB
+
+    scn = {"s1": s1, "s2": s2}[name]
+    orc = SoundOracle(scn, scn.mode)
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal) = orc.vertices._args[:8]
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
+    ik = 1.0 / kappa**2
+    rng = np.random.default_rng(11)
+    gx0, gy0 = scn.grasp.position
+    fmap = np.arange(ndim, dtype=np.int64)
+    tried = passed = straddling = useful = 0
+    for _ in range(150):
+        phi = r(rng.uniform(lo_deg, hi_deg))
+        gx, gy = gx0 + rng.uniform(-0.002, 0.002), gy0 + rng.uniform(-0.002, 0.002)
+        c = rng.uniform(-1.0, 1.0, ndim)
+        w = rng.choice([0.125, 0.25, 0.5, 1.0], ndim)
+        zlo, zhi = np.maximum(c - w, -1.0), np.minimum(c + w, 1.0)
+        pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
+              kappa, base0, bdim, bhw, nv, ns, nc)
+        pc = np.zeros(8)
+        SB.point_cone(0.5 * (zlo + zhi), *pt, pc)
+        if pc[6] != 0:
+            continue
+        flag = np.zeros(1, dtype=np.int64)
+        M = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
+        if flag[0] != 0:
+            continue
+        n = M.shape[1]
+        zs = zlo + rng.random((400, ndim)) * (zhi - zlo)
+        for kd in (SB.C_END0, SB.C_END1):
+            wms = np.array([SB.point_wm(z, kd, 0.0, *pt) for z in zs])
+            ang = np.array([SB.point_candidate(z, kd, 0.0, 0.0, *pt) for z in zs])
+            adm = np.isfinite(wms) & (wms * omega > 0.0) & np.isfinite(ang)
+            if adm.sum() < 20:
+                continue
+            for sign, e_a in ((1.0, pc[0]), (-1.0, pc[1])):
+                WC, RC, LC = np.zeros((6, n, 2)), np.zeros((4, n, 2)), np.zeros((3, n, 2))
+                flag[0] = 0
+                A, amode, _, wq = SB.cand_angle(M, kd, 0.0, 1, 0, omega, ik, e_a, sign, flag,
+                                                WC, RC, LC, 0, zlo, zhi, fmap, ndim, pt)
+                if flag[0] != 0 or amode == 2:
+                    continue
+                # the candidate on its enclosure's branch (sign * angle)
+                mid = sign * 0.5 * (A[0, 0] + A[0, 1])
+                v = sign * (mid + np.remainder(ang[adm] - mid + math.pi, 2 * math.pi) - math.pi)
+                assert np.all(v <= A[0, 1] + 1e-9) and np.all(v >= A[0, 0] - 1e-9)
+                vmax = float(v.max())
+                tried += 1
+                args = (A, M, wq, kd, 0.0, omega * ik, sign)
+                shown, _ = SB._thr_test(*args, vmax - 0.01 * DEG, zlo, zhi, fmap, ndim, pt)
+                assert not shown, (name, math.degrees(phi), kd, sign)
+                t1 = vmax + 1.0 * DEG
+                shown, ut = SB._thr_test(*args, t1, zlo, zhi, fmap, ndim, pt)
+                if shown:
+                    # its bound lies between the sampled worst case and T
+                    assert vmax - 1e-12 <= ut <= t1, (name, math.degrees(ut - vmax))
+                    passed += 1
+                # where the end straddles, the hull of its angle must not settle T already
+                t4 = vmax + 4.0 * DEG
+                if amode == 1 and A[0, 1] > t4:
+                    straddling += 1
+                    useful += bool(SB._thr_test(*args, t4, zlo, zhi, fmap, ndim, pt)[0])
+    assert tried >= 300, tried
+    assert passed >= tried // 2, (tried, passed)
+    assert straddling >= 15 and useful >= 3, (straddling, useful)
 
 
 # ------------------------------------------------------------------------------------------
@@ -515,8 +597,8 @@ def test_the_rotated_search_of_a_face_bounds_its_candidate(s2):
                 M = SB.model(phi, gx, gy, *args, fingers, base0m, bdimm, bhw, nv, ns, zlo[free],
                              zhi[free], flag, False, NOROT, zlo[free])
                 WC, RC, LC = np.zeros((6, 5, 2)), np.zeros((4, 5, 2)), np.zeros((3, 5, 2))
-                A, amode, _ = SB.cand_angle(M, SB.C_END1, 0.0, 1, 0, omega, ik, e_a, -1.0, flag,
-                                            WC, RC, LC, 0, zlo, zhi, free, -1, pt)
+                A, amode, _, _ = SB.cand_angle(M, SB.C_END1, 0.0, 1, 0, omega, ik, e_a, -1.0,
+                                               flag, WC, RC, LC, 0, zlo, zhi, free, -1, pt)
                 if flag[0] != 0 or amode != 0:
                     continue  # not admissible throughout: the search splits such a face first
                 tried += 1

@@ -1213,6 +1213,25 @@ static double point_wm(const double *z, int64_t kd, double ps, double phi, doubl
     return wm;
 }
 
+/* The direction vector k e - W_xy of an arc point (an end, or a fixed psi for kd = C_TAN) at
+ * the box point z, in floats, with k = omega W_m / kappa^2 of either sign: the formulas of
+ * point_candidate before its atan2. 0 if undefined there (sound.py point_end_vec). */
+static int point_end_vec(const double *z, int64_t kd, double ps, double phi, double gx,
+                         double gy, const k_mode *md, const k_sound *sp, double *dx, double *dy)
+{
+    point_params pp;
+    double it1, it3, px, py, wx, wy, wm;
+    double L[12];
+    if (_point_loads(z, phi, gx, gy, md, sp, &pp, L, &it1, &it3, &px, &py) != K_OK)
+        return 0;
+    if (!_point_arc(L, it1, it3, kd, ps, &wx, &wy, &wm))
+        return 0;
+    double k = wm * md->omega / (sp->kappa * sp->kappa);
+    *dx = k * L[3 * 3 + 0] - wx;
+    *dy = k * L[3 * 3 + 1] - wy;
+    return 1;
+}
+
 /* What _wm_tight needs besides W_m: the sub-box, its free dimensions (W_m's rows are over
  * fmap[:nl]) and the point model (sound.py: the tuple pt). */
 typedef struct {
@@ -1518,10 +1537,84 @@ static void _turn_rows(const dual *A, const dual *k, const dual *M, const dual *
     _tighten(out, n);
 }
 
+/* The threshold test of an arc point's candidate (an end or a fixed psi) over a sub-box
+ * (docs/robust-cones.md, threshold test): with u_T the direction at sign * T and
+ * s(z) = sign * cross(u_T, k e - W_xy), k = omega W_m / kappa^2 of either sign (an analytic
+ * function on the whole sub-box), s <= 0 on the sub-box and the candidate's angle enclosure A
+ * within (T - pi, T + pi) give sign * angle <= T at every admissible point. s <= 0 is shown by
+ * its value enclosure, or by its exact value at the face point its derivative rows select plus
+ * the mean value slack of the others, at most sg < 0; with |d| <= dmax on the sub-box, the
+ * candidate is then at most T + asin(sg / dmax), which goes to *ubp. A: the candidate's
+ * enclosure; e: M[S_E]; wq: the arc point's wrench duals (n rows, over the free dimensions of
+ * px). Returns 1 when shown. */
+/* T + asin(sg / dmax) for sg <= 0 (T when dmax is not a positive finite number) */
+static double _thr_bound(double T, double sg, double dmax)
+{
+    if (!(dmax > 0.0 && dmax < 1e300))
+        return T;
+    double q = sg / dmax;
+    if (q < -1.0)
+        q = -1.0;
+    return T + asin(q);
+}
+
+static int _thr_test(const dual *A, const dual *e, const dual *wq, int64_t kd, double ps,
+                     double kscale, double sign, double T, int n, const point_ctx *px,
+                     double *ubp)
+{
+    if (!(A->v[0][0] > T - SB_PI && A->v[0][1] < T + SB_PI))
+        return 0;
+    double th = sign * T;
+    double ux = cos(th);
+    double uy = sin(th);
+    dual k, t1, t2, a, b, sv;
+    d_scale(&wq[2], kscale, n, &k);
+    /* a = sign cross(u_T, e), b = sign cross(u_T, W_xy), s = k a - b */
+    d_scale(&e[1], sign * ux, n, &t1);
+    d_scale(&e[0], sign * uy, n, &t2);
+    d_sub(&t1, &t2, n, &a);
+    d_scale(&wq[1], sign * ux, n, &t1);
+    d_scale(&wq[0], sign * uy, n, &t2);
+    d_sub(&t1, &t2, n, &b);
+    d_mul(&k, &a, n, &t1);
+    d_sub(&t1, &b, n, &sv);
+    /* |d| <= dmax on the sub-box; then s <= sg < 0 gives sign * angle <= T + asin(sg / dmax) */
+    double p1, p2, p3, p4;
+    _imul(k.v[0][0], k.v[0][1], e[0].v[0][0], e[0].v[0][1], &p1, &p2);
+    _imul(k.v[0][0], k.v[0][1], e[1].v[0][0], e[1].v[0][1], &p3, &p4);
+    double xlo = p1 - wq[0].v[0][1], xhi = p2 - wq[0].v[0][0];
+    double ylo = p3 - wq[1].v[0][1], yhi = p4 - wq[1].v[0][0];
+    double dmax = hypot(PYMAX(fabs(xlo), fabs(xhi)), PYMAX(fabs(ylo), fabs(yhi)));
+    if (sv.v[0][1] <= 0.0) {
+        *ubp = _thr_bound(T, sv.v[0][1], dmax);
+        return 1;
+    }
+    if (!(sv.v[n - 1][0] < 0.0) || px->nl < 0)  /* nl < 0: no axis sub-box to anchor in */
+        return 0;
+    double zf[MAX_UNCERTAIN_DIMS];
+    double slack = 0.0;
+    for (int64_t i = 0; i < px->ndim; i++)
+        zf[i] = px->zlo[i];
+    for (int li = 0; li < px->nl; li++) {
+        int64_t i = px->fmap[li];
+        double g;
+        zf[i] = _anchor(sv.v[li + 1][0], sv.v[li + 1][1], px->zlo[i], px->zhi[i], &g);
+        slack += g;
+    }
+    double dx, dy;
+    if (!point_end_vec(zf, kd, ps, px->phi, px->gx, px->gy, px->md, px->sp, &dx, &dy))
+        return 0;
+    double sf = sign * (ux * dy - uy * dx);
+    if (!(sf + slack <= 0.0))
+        return 0;
+    *ubp = _thr_bound(T, sf + slack, dmax);
+    return 1;
+}
+
 static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, double omega,
                        double ik, double e_a, double sign, int n, int *flag, const dual *WC,
                        const dual *RC, const dual *LC, int cached, const point_ctx *px,
-                       dual *restrict out, int *mode, int *hint)
+                       dual *restrict out, int *mode, int *hint, dual *wq)
 {
     *mode = 0;
     *hint = -1;
@@ -1596,6 +1689,10 @@ static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, 
         d_const(0.0, n, out);
         return;
     }
+    /* the arc point's wrench, for the threshold test (_thr_test) */
+    d_copy(wx, n, &wq[0]);
+    d_copy(wy, n, &wq[1]);
+    d_copy(wm, n, &wq[2]);
     dual k;
     d_scale(wm, omega * ik, n, &k);
     if (!(k.v[0][1] > 0.0)) {
@@ -2160,7 +2257,7 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
     double yc[MAX_UNCERTAIN_DIMS], ext[MAX_UNCERTAIN_DIMS], z[MAX_UNCERTAIN_DIMS];
     double dum[MAX_UNCERTAIN_DIMS] = {0.0};
     double lo[MAX_UNCERTAIN_DIMS], hi[MAX_UNCERTAIN_DIMS], ua[MAX_UNCERTAIN_DIMS];
-    dual M[NSLOT_ALL], WC[6], RC[4], LC[3], B;
+    dual M[NSLOT_ALL], WC[6], RC[4], LC[3], B, Wq[3];
     _zero_caches(WC, RC, LC, n);
     double U = -1e300;
     int64_t boxes = 0;
@@ -2201,7 +2298,7 @@ static int _face_rot(const dual *A, int side, double ref, double *Lp, double tol
             return 0;
         int amode, hint;
         cand_angle(M, pk, pp, 1, 0.0, omega, ik, pe, sign, n, &flag, WC, RC, LC, 0, &pctx, &B,
-                   &amode, &hint);
+                   &amode, &hint, Wq);
         stats[1] += 1;
         /* an enclosure that failed or holds only values (a straddling W_m) gives up, as does a
          * centre direction 90 deg or more from the face's branch anchor: the branch argument
@@ -2377,7 +2474,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
     dual WC[6], RC[4], LC[3];
     _zero_caches(WC, RC, LC, n);
     dual M[NSLOT_ALL];
-    dual A, Aout;
+    dual A, Aout, Wq[3];
     /* a face's pinned dimensions have zero derivative rows throughout: the duals leave them
      * out (rows of the free dimensions fmap[:nl] only, the pinned ones folded into base0m) */
     int64_t nb = sp->nb;
@@ -2586,7 +2683,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     int64_t kq = jk[q];
                     int amode, hint;
                     cand_angle(M, kq, jp[q], kw, br, omega, ik, e_a, sign, nm, &flag, WC, RC,
-                               LC, cmask, &pctx, nl < ndim ? &Aout : &A, &amode, &hint);
+                               LC, cmask, &pctx, nl < ndim ? &Aout : &A, &amode, &hint, Wq);
                     if (flag != 0) {
                         good = 0;
                         break;
@@ -2614,6 +2711,14 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                             break;
                         }
                         continue;  /* inadmissible on the whole sub-box: not needed */
+                    }
+                    int arc = kq == C_END0 || kq == C_END1 || kq == C_TAN;
+                    double ut;
+                    if (amode == 1 && arc && A.v[0][1] > L + tol &&
+                        _thr_test(&A, &M[S_E], Wq, kq, jp[q], omega * ik, sign, L + tol, nm,
+                                  &pctx, &ut)) {
+                        ub = PYMAX(ub, ut);  /* settled: no need to shrink W_m's range */
+                        continue;
                     }
                     if (amode == 1) {
                         ub = PYMAX(ub, A.v[0][1]);  /* value enclosure over the admissible part */
@@ -2700,6 +2805,10 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                             ubq = PYMIN(ubq, two);
                         }
                     }
+                    if (arc && ubq > L + tol &&
+                        _thr_test(&A, &M[S_E], Wq, kq, jp[q], omega * ik, sign, L + tol, nm,
+                                  &pctx, &ut))
+                        ubq = ut;
                     if (ubq > ub)
                         ub = ubq;
                     /* the exact edge at the face point improves the lower bound; with one
