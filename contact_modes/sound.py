@@ -480,12 +480,38 @@ def _meet_row(d, i, lo, hi):
         d[i, 1] = m
 
 
+def _den_sq(M, ux, uy, um, ik):
+    """Enclosure of (W^T D u / IF)^2 at the arc point (the exit root), from the discriminant
+    b^2 - q c of its quadratic with the 1 / kappa^4 terms cancelled (docs/robust-cones.md,
+    section 3): |u_xy|^2 F^2 - cross(u_xy, G_xy)^2 + (u_m^2 F^2 - |u_m G_xy - G_m u_xy|^2)
+    / kappa^2, with G_x = 0 and F^2 = 1 / IF."""
+    flo = 1.0 / M[S_IF][0, 1]  # F^2 (IF > 0)
+    fhi = 1.0 / M[S_IF][0, 0]
+    x2lo, x2hi = _isq(ux[0, 0], ux[0, 1])
+    y2lo, y2hi = _isq(uy[0, 0], uy[0, 1])
+    m2lo, m2hi = _isq(um[0, 0], um[0, 1])
+    plo, phi_ = _imul((x2lo + y2lo) + ik * m2lo, (x2hi + y2hi) + ik * m2hi, flo, fhi)
+    gy = M[S_G + 1][0]
+    gm = M[S_G + 2][0]
+    clo, chi = _imul(ux[0, 0], ux[0, 1], gy[0], gy[1])  # cross(u_xy, G_xy)
+    c2lo, c2hi = _isq(clo, chi)
+    alo, ahi = _imul(gm[0], gm[1], ux[0, 0], ux[0, 1])  # -(u_m G_x - G_m u_x)
+    a2lo, a2hi = _isq(alo, ahi)
+    alo, ahi = _imul(um[0, 0], um[0, 1], gy[0], gy[1])
+    blo, bhi = _imul(gm[0], gm[1], uy[0, 0], uy[0, 1])
+    e2lo, e2hi = _isq(alo - bhi, ahi - blo)  # (u_m G_y - G_m u_y)^2
+    nlo = c2lo + ik * (a2lo + e2lo)
+    nhi = c2hi + ik * (a2hi + e2hi)
+    return plo - nhi, phi_ - nlo
+
+
 def _implicit_rows(M, ux, uy, um, sv, wx, wy, wm, ik):
     """Second enclosure of the derivative rows of the arc point W = G + s u, from the implicit
     function theorem on W^T D W = 1, D = diag(1, 1, 1 / kappa^2) / F^2 (docs/robust-cones.md,
     section 3): s_i = -(W^T D q_i + IF_i / (2 IF)) / W^T D u with q_i = G_i + s u_i, since
     W^T D_i W = IF_i / IF on the surface; and W_m,i = (q_m,i (W.u)_xy - u_m P_i) / (W^T D u) / IF,
-    where the two 1 / kappa^2 terms cancel exactly. Met with the rows of the direct forms."""
+    where the two 1 / kappa^2 terms cancel exactly. Met with the rows of the direct forms.
+    The denominator W^T D u / IF is also met with its square-root form (_den_sq)."""
     n = wx.shape[0]
     if not M[S_IF][0, 0] > 0.0:
         return wx, wy, wm
@@ -498,6 +524,15 @@ def _implicit_rows(M, ux, uy, um, sv, wx, wy, wm, ik):
     clo, chi = _imul(kwlo, kwhi, um[0, 0], um[0, 1])
     dlo = wulo + clo  # W^T D u / IF
     dhi = wuhi + chi
+    # At the exit root W^T D u = sqrt(b^2 - q c) > 0: the direct form above sums two wide,
+    # correlated terms (S2 at 78-85 deg: 166 -> 144 sub-boxes per query with this meet)
+    qlo, qhi = _den_sq(M, ux, uy, um, ik)
+    if qlo > 0.0:
+        dlo = max(dlo, math.sqrt(qlo))
+        dhi = min(dhi, math.sqrt(qhi))
+        if dlo > dhi:  # rounding only
+            dlo = 0.5 * (dlo + dhi)
+            dhi = dlo
     if not (dlo > 0.0 or dhi < 0.0):
         return wx, wy, wm
     idlo = min(1.0 / dlo, 1.0 / dhi)
@@ -614,6 +649,66 @@ def root_angle(M, ex, ey, delta, br, e_a, sign, flag):
     th_c = e_a + K._wrap(c_dir - e_a)
     out = d_add(au, d_scale(d_addc(at, -at[n - 1, 0]), br))
     return d_scale(d_addc(out, th_c), sign)
+
+
+def _root_rows(M, delta, br, sign, A):
+    """Meet the derivative rows of the root candidate's A = sign * angle with their analytic
+    form (docs/robust-cones.md, section 3): d angle / du_i = cross(u, u_i) / |u|^2 + br
+    (delta_i F - delta F_i) / (F sqrt(F^2 - delta^2)), delta_i = (num_i - delta (u . u_i) /
+    |u|) / |u|, with u = w2m f1 - w1m f2 and num = cross(u, G_xy) - G_m cross(f1, f2) not
+    normalised (_root_line) and F = IF^-1/2, F_i = -F IF_i / (2 IF). delta: _root_line's."""
+    n = A.shape[0]
+    if not M[S_IF][0, 0] > 0.0:
+        return A
+    w1m = M[S_W1 + 2]
+    w2m = M[S_W2 + 2]
+    ux = d_sub(d_mul(w2m, M[S_W1]), d_mul(w1m, M[S_W2]))
+    uy = d_sub(d_mul(w2m, M[S_W1 + 1]), d_mul(w1m, M[S_W2 + 1]))
+    c12 = d_sub(d_mul(M[S_W1], M[S_W2 + 1]), d_mul(M[S_W1 + 1], M[S_W2]))
+    num = d_sub(d_mul(ux, M[S_G + 1]), d_mul(M[S_G + 2], c12))
+    x2lo, x2hi = _isq(ux[0, 0], ux[0, 1])
+    y2lo, y2hi = _isq(uy[0, 0], uy[0, 1])
+    u2lo = x2lo + y2lo
+    u2hi = x2hi + y2hi
+    if not u2lo > 0.0:
+        return A
+    iulo = 1.0 / math.sqrt(u2hi)  # 1 / |u|
+    iuhi = 1.0 / math.sqrt(u2lo)
+    flo = 1.0 / math.sqrt(M[S_IF][0, 1])  # F
+    fhi = 1.0 / math.sqrt(M[S_IF][0, 0])
+    d2lo, d2hi = _isq(delta[0, 0], delta[0, 1])
+    m2lo = flo * flo - d2hi
+    if not m2lo > 0.0:
+        return A
+    imlo = 1.0 / (fhi * math.sqrt(fhi * fhi - d2lo))  # 1 / (F sqrt(F^2 - delta^2))
+    imhi = 1.0 / (flo * math.sqrt(m2lo))
+    hlo = -0.5 / M[S_IF][0, 0]  # -1 / (2 IF)
+    hhi = -0.5 / M[S_IF][0, 1]
+    out = A.copy()
+    for i in range(1, n - 1):
+        alo, ahi = _imul(ux[0, 0], ux[0, 1], uy[i, 0], uy[i, 1])
+        blo, bhi = _imul(uy[0, 0], uy[0, 1], ux[i, 0], ux[i, 1])
+        t1lo, t1hi = _imul(alo - bhi, ahi - blo, 1.0 / u2hi, 1.0 / u2lo)
+        alo, ahi = _imul(ux[0, 0], ux[0, 1], ux[i, 0], ux[i, 1])
+        blo, bhi = _imul(uy[0, 0], uy[0, 1], uy[i, 0], uy[i, 1])
+        qlo, qhi = _imul(delta[0, 0], delta[0, 1], alo + blo, ahi + bhi)
+        qlo, qhi = _imul(qlo, qhi, iulo, iuhi)
+        dlo, dhi = _imul(num[i, 0] - qhi, num[i, 1] - qlo, iulo, iuhi)  # delta_i
+        glo, ghi = _imul(M[S_IF][i, 0], M[S_IF][i, 1], hlo, hhi)
+        glo, ghi = _imul(glo, ghi, flo, fhi)  # F_i
+        p1lo, p1hi = _imul(dlo, dhi, flo, fhi)
+        p2lo, p2hi = _imul(delta[0, 0], delta[0, 1], glo, ghi)
+        rlo, rhi = _imul(p1lo - p2hi, p1hi - p2lo, imlo, imhi)
+        if br > 0.0:
+            lo = t1lo + rlo
+            hi = t1hi + rhi
+        else:
+            lo = t1lo - rhi
+            hi = t1hi - rlo
+        if sign < 0.0:
+            lo, hi = -hi, -lo
+        _meet_row(out, i, lo, hi)
+    return _tighten(out)
 
 
 def root_from_line(M, ex, ey, delta, c12, br, flag):
@@ -974,6 +1069,203 @@ def _thr_bound(T, sg, dmax):
     return T + math.asin(q)
 
 
+def _sig_ab(a, b, gy, uu, uy, IF, ik):
+    """The arc parameter s of the exit point W = G + s u on the limit surface for G_m = a and
+    u_m = b, with G_xy = (0, gy), u_xy (|u_xy|^2 = uu) and IF = 1 / F^2 fixed (_red_rows); -1
+    where G is not inside the surface."""
+    q = (uu + ik * b * b) * IF
+    h = (uy * gy + ik * a * b) * IF
+    c = (gy * gy + ik * a * a) * IF - 1.0
+    disc = h * h - q * c
+    if not (c < 0.0 and disc > 0.0):
+        return -1.0
+    return -c / (h + math.sqrt(disc))
+
+
+def _qf_range(qa, qb, qc, alo, ahi, blo, bhi):
+    """Range of the quadratic form qa a^2 + 2 qb a b + qc b^2 over [alo, ahi] x [blo, bhi]: its
+    corners, its stationary points along the edges, and 0 (its only interior stationary value)
+    when the origin is inside."""
+    lo = math.inf
+    hi = -math.inf
+    for ia in range(2):
+        a = alo if ia == 0 else ahi
+        for ib in range(2):
+            b = blo if ib == 0 else bhi
+            v = qa * a * a + 2.0 * qb * a * b + qc * b * b
+            lo = min(lo, v)
+            hi = max(hi, v)
+        if qc != 0.0:
+            b = -qb * a / qc
+            if blo < b < bhi:
+                v = qa * a * a + 2.0 * qb * a * b + qc * b * b
+                lo = min(lo, v)
+                hi = max(hi, v)
+    for ib in range(2):
+        b = blo if ib == 0 else bhi
+        if qa != 0.0:
+            a = -qb * b / qa
+            if alo < a < ahi:
+                v = qa * a * a + 2.0 * qb * a * b + qc * b * b
+                lo = min(lo, v)
+                hi = max(hi, v)
+    if alo <= 0.0 <= ahi and blo <= 0.0 <= bhi:
+        lo = min(lo, 0.0)
+        hi = max(hi, 0.0)
+    return lo, hi
+
+
+def _quad_range(c0, c1, c2, xlo, xhi):
+    """Range of c0 + c1 x + c2 x^2 over [xlo, xhi]."""
+    lo = c0 + c1 * xlo + c2 * xlo * xlo
+    hi = lo
+    v = c0 + c1 * xhi + c2 * xhi * xhi
+    lo = min(lo, v)
+    hi = max(hi, v)
+    if c2 != 0.0:
+        x = -c1 / (2.0 * c2)
+        if xlo < x < xhi:
+            v = c0 + c1 * x + c2 * x * x
+            lo = min(lo, v)
+            hi = max(hi, v)
+    return lo, hi
+
+
+def _lin2(alo, ahi, blo, bhi, cp, sp):
+    """cp [alo, ahi] + sp [blo, bhi] (d_scale then d_add)."""
+    if cp >= 0.0:
+        l1 = alo * cp
+        h1 = ahi * cp
+    else:
+        l1 = ahi * cp
+        h1 = alo * cp
+    if sp >= 0.0:
+        l2 = blo * sp
+        h2 = bhi * sp
+    else:
+        l2 = bhi * sp
+        h2 = blo * sp
+    return l1 + l2, h1 + h2
+
+
+def _red_rows(M, kd, ps, sign, ux_t, uy_t, wq, ah, sv, kscale):
+    """Meet the derivative rows of the threshold function s = k a - b of _thr_test (sv, in
+    place) with those of its two-dimensional reduction (docs/robust-cones.md, threshold test).
+    Where u_xy, G_xy and IF are fixed on the sub-box (their enclosures are points), the arc
+    point depends on the sub-box only through a = G_m and b = u_m, and
+    s_i = (ik / Den) (omega (W.u)_xy a_hat + C W_m) (G_m,i + s u_m,i) + k a_hat_i, with
+    Den = W^T D u / IF = sqrt(D0 + Q(a, b) / kappa^2) (Q a quadratic form), a_hat = sign
+    cross(u_T, e) (ah) and C = sign cross(u_T, u_xy). Its factors are bounded over the
+    rectangle of (a, b): there the arc parameter is least at a corner and at most its value for
+    u_m = G_m = 0, and W_m grows with a and with b. Nothing happens where it does not apply."""
+    cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
+    sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
+    for j in (S_G, S_G + 1, S_IF):
+        if M[j][0, 0] != M[j][0, 1]:
+            return
+    for j in (S_W1, S_W1 + 1):
+        if cp != 0.0 and M[j][0, 0] != M[j][0, 1]:
+            return
+        if sp != 0.0 and M[j + 3][0, 0] != M[j + 3][0, 1]:
+            return
+    IF = M[S_IF][0, 0]
+    if not (M[S_G][0, 0] == 0.0 and IF > 0.0):
+        return
+    ux = M[S_W1][0, 0] * cp + M[S_W2][0, 0] * sp
+    uy = M[S_W1 + 1][0, 0] * cp + M[S_W2 + 1][0, 0] * sp
+    gy = M[S_G + 1][0, 0]
+    alo = M[S_G + 2][0, 0]
+    ahi = M[S_G + 2][0, 1]
+    blo, bhi = _lin2(M[S_W1 + 2][0, 0], M[S_W1 + 2][0, 1], M[S_W2 + 2][0, 0],
+                     M[S_W2 + 2][0, 1], cp, sp)
+    ik = abs(kscale)  # kscale = omega / kappa^2, omega = +-1
+    omega = 1.0 if kscale > 0.0 else -1.0
+    uu = ux * ux + uy * uy
+    # the arc parameter over the rectangle: no interior minimum (its stationary points, where
+    # W_m = 0, are maxima), so the least at a corner; at most the in-plane root (W_m = 0)
+    smin = math.inf
+    s_ll = 0.0
+    s_hh = 0.0
+    for ia in range(2):
+        a = alo if ia == 0 else ahi
+        for ib in range(2):
+            b = blo if ib == 0 else bhi
+            sg = _sig_ab(a, b, gy, uu, uy, IF, ik)
+            if not sg > 0.0:
+                return
+            smin = min(smin, sg)
+            if ia == 0 and ib == 0:
+                s_ll = sg
+            if ia == 1 and ib == 1:
+                s_hh = sg
+    q0 = uu * IF
+    h0 = uy * gy * IF
+    c0 = gy * gy * IF - 1.0
+    d0 = h0 * h0 - q0 * c0
+    if not (c0 < 0.0 and d0 > 0.0):
+        return
+    smax = -c0 / (h0 + math.sqrt(d0))
+    gu = uy * gy  # (G . u)_xy
+    if not gu + smin * uu > 0.0:
+        return  # (W . u)_xy > 0 on the rectangle: W_m grows with a and with b
+    wmlo = max(alo + s_ll * blo, wq[2][0, 0])
+    wmhi = min(ahi + s_hh * bhi, wq[2][0, 1])
+    if ux != 0.0:  # the arc parameter over the sub-box itself, from W_x = s u_x
+        t1 = wq[0][0, 0] / ux
+        t2 = wq[0][0, 1] / ux
+        smin = max(smin, min(t1, t2))
+        smax = min(smax, max(t1, t2))
+    if not (smin <= smax and wmlo <= wmhi):
+        return
+    wulo = gu + smin * uu
+    wuhi = gu + smax * uu
+    qlo, qhi = _qf_range(-uu, uy * gy, 1.0 / IF - gy * gy, alo, ahi, blo, bhi)
+    dd0 = uu / IF - ux * ux * gy * gy
+    dlo = dd0 + ik * qlo
+    if not dlo > 0.0:
+        return
+    dnlo = math.sqrt(dlo)
+    dnhi = math.sqrt(dd0 + ik * qhi)
+    cs = sign * (ux_t * uy - uy_t * ux)
+    p1, p2 = _imul(wulo, wuhi, omega * ah[0, 0], omega * ah[0, 1])
+    p3, p4 = _imul(wmlo, wmhi, cs, cs)
+    glo, ghi = _imul(p1 + p3, p2 + p4, 1.0 / dnhi, 1.0 / dnlo)
+    idlo = 1.0 / dnhi
+    idhi = 1.0 / dnlo
+    n = sv.shape[0]
+    for i in range(1, n - 1):
+        mlo, mhi = _lin2(M[S_W1 + 2][i, 0], M[S_W1 + 2][i, 1], M[S_W2 + 2][i, 0],
+                         M[S_W2 + 2][i, 1], cp, sp)  # u_m's row
+        gmlo = M[S_G + 2][i, 0]
+        gmhi = M[S_G + 2][i, 1]
+        qlo, qhi = _imul(smin, smax, mlo, mhi)
+        qlo += gmlo  # q_i = G_m,i + s u_m,i
+        qhi += gmhi
+        # (g / Den) q_i + omega W_m a_hat_i
+        t1lo, t1hi = _imul(glo, ghi, qlo, qhi)
+        t2lo, t2hi = _imul(wmlo, wmhi, omega * ah[i, 0], omega * ah[i, 1])
+        _meet_row(sv, i, ik * (t1lo + t2lo), ik * (t1hi + t2hi))
+        # the same grouped by W_m, omega a_hat (W.u)_xy q_i / Den + W_m (C q_i / Den +
+        # omega a_hat_i), with (W.u)_xy q_i exact as a quadratic in s when G_m,i and u_m,i are
+        # points (S2 at 78-85 deg: 110 -> 72 sub-boxes per query)
+        if gmlo == gmhi and mlo == mhi:
+            plo, phi_ = _quad_range(gu * gmlo, gu * mlo + uu * gmlo, uu * mlo, smin, smax)
+        else:
+            plo, phi_ = _imul(wulo, wuhi, qlo, qhi)
+        a1lo, a1hi = _imul(plo, phi_, omega * ah[0, 0], omega * ah[0, 1])
+        a1lo, a1hi = _imul(a1lo, a1hi, idlo, idhi)
+        rlo, rhi = _imul(qlo, qhi, idlo, idhi)
+        rlo, rhi = _imul(rlo, rhi, cs, cs)
+        if omega > 0.0:
+            rlo += ah[i, 0]
+            rhi += ah[i, 1]
+        else:
+            rlo -= ah[i, 1]
+            rhi -= ah[i, 0]
+        a2lo, a2hi = _imul(wmlo, wmhi, rlo, rhi)
+        _meet_row(sv, i, ik * (a1lo + a2lo), ik * (a1hi + a2hi))
+
+
 def _thr_test(A, M, wq, kd, ps, kscale, sign, T, zlo, zhi, fmap, nl, pt):
     """The threshold test of an arc point's candidate (an end or a fixed psi) over a sub-box
     (docs/robust-cones.md, threshold test): with u_T the direction at sign * T and
@@ -1007,6 +1299,7 @@ def _thr_test(A, M, wq, kd, ps, kscale, sign, T, zlo, zhi, fmap, nl, pt):
     n = sv.shape[0]
     if not sv[n - 1, 0] < 0.0 or nl < 0:  # nl < 0: no axis sub-box to anchor in
         return False, T
+    _red_rows(M, kd, ps, sign, ux, uy, wq, a, sv, kscale)
     ndim = zlo.shape[0]
     zf = np.empty(ndim)
     for i in range(ndim):
@@ -1049,13 +1342,17 @@ def cand_angle(M, kd, ps, kw, br, omega, ik, e_a, sign, flag, WC, RC, LC, cached
             f3 = np.zeros(1, dtype=np.int64)
             if (cached & 2) != 0:
                 B = root_angle(M, LC[0], LC[1], LC[2], br, e_a, sign, f3)
+                dl = LC[2]
             else:
                 ex, ey, delta, c12 = _root_line(M, f3)
                 B = root_angle(M, ex, ey, delta, br, e_a, sign, f3)
+                dl = delta
             if f3[0] == 0:
+                # the rows also in their analytic form (S2 at 40-70 deg: 10.2 -> 4.6
+                # sub-boxes per query)
                 if f1[0] == 0:
-                    return d_meet(A, B), 0, -1, wq
-                return B, 0, -1, wq
+                    return _root_rows(M, dl, br, sign, d_meet(A, B)), 0, -1, wq
+                return _root_rows(M, dl, br, sign, B), 0, -1, wq
         if f1[0] == 0:
             return A, 0, -1, wq
         return _angle_rect(dx, dy, e_a, sign, flag), 1, -1, wq
@@ -2123,9 +2420,11 @@ def _maybe_jit():
                  "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
                  "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows",
                  "psi_W", "psi_point", "psi_vform",
-                 "_root_line", "root_disc", "root_point", "root_angle", "root_from_line",
+                 "_root_line", "_root_rows", "root_disc", "root_point", "root_angle", "root_from_line",
                  "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "point_end_vec", "_anchor", "_thr_bound", "_thr_test", "_wm_tight",
+                 "point_end_vec", "_anchor", "_thr_bound", "_sig_ab", "_qf_range", "_quad_range",
+                 "_lin2",
+                 "_red_rows", "_thr_test", "_wm_tight", "_den_sq",
                  "point_cone", "_edge_at", "_cand_dir", "_free_dims",
                  "_fold_pinned", "_bisect_into", "_face_rot",
                  "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",

@@ -95,8 +95,8 @@ def _run(backend: str, n_states: int, budgets: list[int]) -> dict:
 
 
 def test_native_sound_batch_is_the_numba_sound_batch_bit_for_bit():
-    a = _run("native", 8, [6000, 40])
-    b = _run("numba", 8, [6000, 40])
+    a = _run("native", 14, [6000, 40])
+    b = _run("numba", 14, [6000, 40])
     assert (a["backend"], b["backend"]) == ("native", "numba")
     rows = [r for r in a["rows"] if len(r) > 3]
     assert len(a["rows"]) == len(b["rows"]) and len(rows) >= 1500

@@ -197,10 +197,10 @@ def certified_greedy():
 @pytest.mark.parametrize("name", ["s1-single-pivot", "s2-two-point"])
 def test_hardened_default_plan_slip_ratio_and_least_margin(certified_greedy, name):
     """Issue 14 on the default (hardened, certified) plans, seeds 0 and 3. Measured (10 seeds,
-    all alike; re-measured after the sound cone's tighter derivative bounds, 2026-12-19, and its
-    rotated face search, 2026-12-20, and its threshold test, 2026-12-25): S1 slip / robust greedy
-    1.0731 at least margin 0.250 deg,
-    meeting <= 1.1 and >= 0.2; S2 1.1536 at 0.1656 deg, not meeting them: no certified plan
+    all alike; re-measured after the sound cone's tighter derivative bounds, 2026-12-19, its
+    rotated face search, 2026-12-20, and its threshold test and reduced rows, 2026-12-25): S1
+    slip / robust greedy 1.0731 at least margin 0.250 deg,
+    meeting <= 1.1 and >= 0.2; S2 1.1536 at 0.1659 deg, not meeting them: no certified plan
     can (next test)."""
     from rrt_inhand.planning.certify import certify, harden
 
@@ -224,11 +224,11 @@ def test_hardened_default_plan_slip_ratio_and_least_margin(certified_greedy, nam
             assert least == pytest.approx(0.25, abs=1e-9)
         else:
             assert ratio == pytest.approx(1.1536, abs=5e-4)
-            # the last step starts at 84 deg, where the sound cone is 0.3312 deg wide: its
+            # the last step starts at 84 deg, where the sound cone is 0.3317 deg wide: its
             # direction sits in the middle, the largest margin that step can have
             last = plan.steps[-1]
             assert least == pytest.approx(math.degrees(last.cone[1] - last.cone[0]) / 2, abs=1e-9)
-            assert least == pytest.approx(0.1656, abs=5e-4)
+            assert least == pytest.approx(0.1659, abs=5e-4)
         _check_step_by_step(plan, problem)
 
 
@@ -240,24 +240,24 @@ def test_s2_target_is_out_of_reach_of_certified_plans(certified_greedy):
     zero margin; a single step pulled 0.1 / 0.5 / 2 deg further in costs 1.3 / 6.6 / 22 um
     more in total, measured at every 4th step) slips 1.1505x the robust greedy plan, and at its
     last step (84 deg, grasp 0.60 mm further down than the greedy plan's) the sound cone is
-    0.332 deg wide, so no direction there has 0.2 deg margin."""
+    0.333 deg wide, so no direction there has 0.2 deg margin."""
     problem, greedy, ref = certified_greedy["s2-two-point"]
     assert ref.total_slip() / greedy.total_slip() == pytest.approx(1.1505, abs=5e-4)
     assert ref.total_slip() > 1.1 * greedy.total_slip()
     last = ref.steps[-1]
     assert math.degrees(last.angle) == pytest.approx(84.0)
-    assert math.degrees(last.cone[1] - last.cone[0]) == pytest.approx(0.3324, abs=5e-4)
-    # the greedy plan itself reaches 84 deg with a 0.43 deg sound cone, but is not certified
+    assert math.degrees(last.cone[1] - last.cone[0]) == pytest.approx(0.3331, abs=5e-4)
+    # the greedy plan itself reaches 84 deg with a 0.433 deg sound cone, but is not certified
     g_last = greedy.steps[-1]
-    assert math.degrees(g_last.cone[1] - g_last.cone[0]) == pytest.approx(0.4299, abs=5e-4)
+    assert math.degrees(g_last.cone[1] - g_last.cone[0]) == pytest.approx(0.4326, abs=5e-4)
     # certification alone (only the box vertices certify always replays, no true-cone margin)
-    # demands nearly as much: 1.1431x, the last sound cone 0.3369 deg wide
+    # demands nearly as much: 1.1431x, the last sound cone 0.3379 deg wide
     from rrt_inhand.planning.certify import harden
 
     bare = harden(greedy, draws=0, margin=0.0, true_margin=1e-9)
     assert bare.total_slip() / greedy.total_slip() == pytest.approx(1.1431, abs=5e-4)
     b_last = bare.steps[-1]
-    assert math.degrees(b_last.cone[1] - b_last.cone[0]) == pytest.approx(0.3369, abs=5e-4)
+    assert math.degrees(b_last.cone[1] - b_last.cone[0]) == pytest.approx(0.3379, abs=5e-4)
     # on S1 the same reference stays within the target: 1.0659x
     _, g1, ref1 = certified_greedy["s1-single-pivot"]
     assert ref1.total_slip() / g1.total_slip() == pytest.approx(1.0659, abs=5e-4)

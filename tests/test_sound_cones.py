@@ -500,6 +500,275 @@ def test_the_threshold_test_never_passes_below_an_admissible_point(s1, s2, name,
 
 
 # ------------------------------------------------------------------------------------------
+# the reductions (docs/robust-cones.md, section 2 "rows of s by reduction", section 3)
+# ------------------------------------------------------------------------------------------
+
+def _setup(scn):
+    orc = SoundOracle(scn, scn.mode)
+    args = orc.vertices._args[:8]
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
+    return args, (fingers, kappa, base0, bdim, bhw, nv, ns, nc), ndim
+
+
+def _sub_box(rng, ndim):
+    c = rng.uniform(-1.0, 1.0, ndim)
+    w = rng.choice([0.125, 0.25, 0.5, 1.0], ndim)
+    return np.maximum(c - w, -1.0), np.minimum(c + w, 1.0)
+
+
+def _fd_rows(f, zlo, zhi, z):
+    """Central differences of f at z per local coordinate u_i = (z_i - c_i) / r_i."""
+    rad = 0.5 * (zhi - zlo)
+    g = np.empty(z.shape[0])
+    for i in range(z.shape[0]):
+        h = 1e-7
+        zp, zm = z.copy(), z.copy()
+        zp[i] += h
+        zm[i] -= h
+        g[i] = (f(zp) - f(zm)) / (2 * h) * rad[i]
+    return g
+
+
+@pytest.mark.parametrize("name, lo_deg, hi_deg", [("s1", 60.0, 89.0), ("s2", 70.0, 85.0)])
+def test_reduced_rows_of_the_threshold_function_hold(s1, s2, name, lo_deg, hi_deg):
+    """_red_rows meets the derivative rows of the threshold test's s = sign cross(u_T, k e -
+    W_xy) with those of its two-dimensional reduction (only G_m and u_m vary on S1 and S2's
+    boxes). Over random sub-boxes, both arc ends and random thresholds T, every derivative of s
+    sampled by central differences (the floats of point_end_vec, an independent computation)
+    at 25 points lies in the met rows; and the met rows are at most half as wide as the
+    first-order rows in a good share of them (measured: S1 116 of 1 920 rows, S2 616 of
+    2 400)."""
+    import contact_modes.sound as SB
+
+    scn = {"s1": s1, "s2": s2}[name]
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(scn)
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+    ik = 1.0 / kappa**2
+    rng = np.random.default_rng(21)
+    gx0, gy0 = scn.grasp.position
+    fmap = np.arange(ndim, dtype=np.int64)
+    rows = halved = 0
+    for _ in range(120):
+        phi = r(rng.uniform(lo_deg, hi_deg))
+        zlo, zhi = _sub_box(rng, ndim)
+        pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
+        flag = np.zeros(1, dtype=np.int64)
+        M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
+        if flag[0] != 0:
+            continue
+        zs = zlo + rng.random((25, ndim)) * (zhi - zlo)
+        for kd in (SB.C_END0, SB.C_END1):
+            cp, sp = (1.0, 0.0) if kd == SB.C_END0 else (0.0, 1.0)
+            flag[0] = 0
+            wx, wy, wm = SB.psi_W(M, cp, sp, ik, flag)
+            if flag[0] != 0:
+                continue
+            SB._wm_tight(wm, kd, 0.0, zlo, zhi, fmap, ndim, pt)
+            wq = np.array([wx, wy, wm])
+            for sign in (1.0, -1.0):
+                T = rng.uniform(-math.pi, math.pi)
+                ux, uy = math.cos(sign * T), math.sin(sign * T)
+                k = SB.d_scale(wm, omega * ik)
+                a = SB.d_sub(SB.d_scale(M[SB.S_E + 1], sign * ux), SB.d_scale(M[SB.S_E], sign * uy))
+                b = SB.d_sub(SB.d_scale(wy, sign * ux), SB.d_scale(wx, sign * uy))
+                sv = SB.d_sub(SB.d_mul(k, a), b)
+                first = sv.copy()
+                SB._red_rows(M, kd, 0.0, sign, ux, uy, wq, a, sv, omega * ik)
+
+                def s_at(z, kd=kd, sign=sign, ux=ux, uy=uy, pt=pt):
+                    ok, dx, dy = SB.point_end_vec(z, kd, 0.0, *pt)
+                    assert ok
+                    return sign * (ux * dy - uy * dx)
+
+                for z in zs:
+                    g = _fd_rows(s_at, zlo, zhi, z)
+                    tol = 1e-6 * (1.0 + np.abs(g))
+                    assert np.all(g >= sv[1:-1, 0] - tol) and np.all(g <= sv[1:-1, 1] + tol), \
+                        (name, math.degrees(phi), kd, sign, g, sv[1:-1])
+                wn = sv[1:-1, 1] - sv[1:-1, 0]
+                wf = first[1:-1, 1] - first[1:-1, 0]
+                rows += ndim
+                halved += int(np.sum(wn <= 0.5 * wf))
+    assert rows >= {"s1": 1800, "s2": 2300}[name]
+    assert halved >= {"s1": 100, "s2": 550}[name], (rows, halved)
+
+
+def test_analytic_rows_of_a_root_candidate_hold_and_tighten(s2):
+    """_root_rows meets the rows of a W_m = 0 point's angle with their analytic form. On S2 at
+    40-70 deg (where that point is the upper edge), over random sub-boxes and both branches,
+    the derivatives of the candidate's angle sampled by central differences (point_candidate)
+    at 25 points lie in the met rows, which are at most half as wide as root_angle's own in a
+    good share of them (measured: 964 of 4 000 rows)."""
+    import contact_modes.sound as SB
+
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(s2)
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+    rng = np.random.default_rng(22)
+    gx0, gy0 = s2.grasp.position
+    rows = halved = 0
+    for _ in range(200):
+        phi = r(rng.uniform(40.0, 70.0))
+        zlo, zhi = _sub_box(rng, ndim)
+        pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
+        flag = np.zeros(1, dtype=np.int64)
+        M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
+        if flag[0] != 0:
+            continue
+        ex, ey, delta, c12 = SB._root_line(M, flag)
+        if flag[0] != 0:
+            continue
+        zs = zlo + rng.random((25, ndim)) * (zhi - zlo)
+        for br in (1.0, -1.0):
+            for sign in (1.0, -1.0):
+                f3 = np.zeros(1, dtype=np.int64)
+                B = SB.root_angle(M, ex, ey, delta, br, 0.0, sign, f3)
+                if f3[0] != 0:
+                    continue
+                A = SB._root_rows(M, delta, br, sign, B.copy())
+
+                def ang(z, br=br, sign=sign, pt=pt):
+                    return sign * SB.point_candidate(z, SB.C_ROOT, 0.0, br, *pt)
+
+                for z in zs:
+                    g = _fd_rows(lambda y, z=z: ang(y) - ang(z), zlo, zhi, z)
+                    if not np.all(np.isfinite(g)):
+                        continue
+                    g = np.remainder(g + math.pi, 2 * math.pi) - math.pi  # no wrap inside
+                    tol = 1e-6 * (1.0 + np.abs(g))
+                    assert np.all(g >= A[1:-1, 0] - tol) and np.all(g <= A[1:-1, 1] + tol), \
+                        (math.degrees(phi), br, sign, g, A[1:-1])
+                rows += ndim
+                halved += int(np.sum(A[1:-1, 1] - A[1:-1, 0] <= 0.5 * (B[1:-1, 1] - B[1:-1, 0])))
+    assert rows >= 3500
+    assert halved >= 850, (rows, halved)
+
+
+def test_arc_point_rows_hold_with_the_square_root_denominator():
+    """psi_W's rows of the arc end W (the implicit rows, whose denominator W^T D u / IF is met
+    with sqrt(disc) / IF, _den_sq) enclose W's derivatives sampled by central differences (the
+    floats of _point_arc) on S2 with its mass, grasp friction and force and both surface
+    frictions uncertain too (10 dimensions), so that G_y, u_xy and IF vary and
+    the general form is exercised; and the met denominator is narrower than the direct sum
+    on most of these sub-boxes (measured: on all 200 arc ends)."""
+    import contact_modes.sound as SB
+    from rrt_inhand.formats.scenario import load_scenario_dict
+
+    d = load_scenario_dict("s2-two-point")
+    d["uncertainty"].update({"surfaces.floor.friction": 0.02, "surfaces.wall.friction": 0.02,
+                             "object.mass": 0.01, "grasp.force": 1.0, "grasp.friction": 0.02})
+    scn = scenario_from_dict(d)
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(scn)
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+    ik = 1.0 / kappa**2
+    rng = np.random.default_rng(24)
+    gx0, gy0 = scn.grasp.position
+    boxes = narrower = 0
+    for _ in range(100):
+        phi = r(rng.uniform(60.0, 85.0))
+        zlo, zhi = _sub_box(rng, ndim)
+        zlo, zhi = 0.25 * zlo, 0.25 * zhi
+        pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
+        flag = np.zeros(1, dtype=np.int64)
+        M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
+        if flag[0] != 0:
+            continue
+        for kd, j in ((SB.C_END0, SB.S_W1), (SB.C_END1, SB.S_W2)):
+            cp, sp = (1.0, 0.0) if kd == SB.C_END0 else (0.0, 1.0)
+            flag[0] = 0
+            W = SB.psi_W(M, cp, sp, ik, flag)
+            if flag[0] != 0:
+                continue
+
+            def w_at(z, c, kd=kd, pt=pt):
+                L = np.empty((4, 3))
+                st_, it1, it3, *_ = SB._point_loads(z, *pt, L)
+                ok, wx, wy, wm = SB._point_arc(L, it1, it3, kd, 0.0)
+                assert st_ == 0 and ok
+                return (wx, wy, wm)[c]
+
+            for z in zlo + rng.random((10, ndim)) * (zhi - zlo):
+                for c in range(3):
+                    g = _fd_rows(lambda y, c=c, w_at=w_at: w_at(y, c), zlo, zhi, z)
+                    tol = 1e-6 * (1.0 + np.abs(g))
+                    assert np.all(g >= W[c][1:-1, 0] - tol) and np.all(g <= W[c][1:-1, 1] + tol)
+            u = [M[j + i] for i in range(3)]
+            wx, wy, wm = W
+            qlo, qhi = SB._den_sq(M, u[0], u[1], u[2], ik)
+            # against the direct sum (W.u)_xy + W_m u_m / kappa^2
+            dlo, dhi = SB._imul(ik * wm[0, 0], ik * wm[0, 1], u[2][0, 0], u[2][0, 1])
+            alo, ahi = SB._imul(wx[0, 0], wx[0, 1], u[0][0, 0], u[0][0, 1])
+            blo, bhi = SB._imul(wy[0, 0], wy[0, 1], u[1][0, 0], u[1][0, 1])
+            if qlo > 0.0:
+                boxes += 1
+                narrower += math.sqrt(qhi) - math.sqrt(qlo) < (ahi + bhi + dhi) - (alo + blo + dlo)
+    assert boxes >= 180 and narrower >= 0.9 * boxes, (boxes, narrower)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0),
+       st.floats(-1.0, 1.0), st.floats(0.0, 1.0), st.floats(-1.0, 1.0), st.floats(0.0, 1.0))
+def test_the_range_of_a_quadratic_form_over_a_rectangle(qa, qb, qc, a0, da, b0, db):
+    """_qf_range: the quadratic form's range over a rectangle, against a 101 x 101 grid: it
+    encloses every grid value and is attained up to the grid's resolution."""
+    import contact_modes.sound as SB
+
+    lo, hi = SB._qf_range(qa, qb, qc, a0, a0 + da, b0, b0 + db)
+    A, B = np.meshgrid(np.linspace(a0, a0 + da, 101), np.linspace(b0, b0 + db, 101))
+    Q = qa * A * A + 2 * qb * A * B + qc * B * B
+    scale = 1e-9 * (1.0 + np.abs(Q).max())
+    assert lo <= Q.min() + scale and hi >= Q.max() - scale
+    # attained: within the grid's step of a grid value (|dQ| <= |grad| * step)
+    step = max(da, db) / 100.0
+    slack = 4.0 * (abs(qa) + abs(qb) + abs(qc)) * 3.0 * step + scale
+    assert lo >= Q.min() - slack and hi <= Q.max() + slack
+
+
+def test_the_arc_parameter_is_least_at_a_corner_of_its_rectangle(s1, s2):
+    """docs/robust-cones.md, section 2: with u_xy, G_xy and IF fixed, the arc parameter sigma
+    of (G_m, u_m) = (a, b) has only maxima inside a rectangle, so its least value there is at a
+    corner, and it never exceeds the in-plane root. Checked on a 41 x 41 grid of rectangles
+    drawn around S1's and S2's arc ends (500 of them)."""
+    import contact_modes.sound as SB
+
+    checked = 0
+    rng = np.random.default_rng(23)
+    for scn in (s1, s2):
+        (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(scn)
+        fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+        ik = 1.0 / kappa**2
+        gx0, gy0 = scn.grasp.position
+        for _ in range(250):
+            phi = r(rng.uniform(40.0, 89.0))
+            flag = np.zeros(1, dtype=np.int64)
+            zlo, zhi = -np.ones(ndim), np.ones(ndim)
+            M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide,
+                         snormal, fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True,
+                         NOROT, zlo)
+            j = SB.S_W1 if rng.random() < 0.5 else SB.S_W2
+            ux, uy = M[j][0, 0], M[j + 1][0, 0]
+            gy, IF = M[SB.S_G + 1][0, 0], M[SB.S_IF][0, 0]
+            alo, ahi = M[SB.S_G + 2][0]
+            blo, bhi = M[j + 2][0]
+            uu = ux * ux + uy * uy
+            grid = np.array([[SB._sig_ab(a, b, gy, uu, uy, IF, ik)
+                              for a in np.linspace(alo, ahi, 41)]
+                             for b in np.linspace(blo, bhi, 41)])
+            if not np.all(grid > 0.0):
+                continue
+            corners = [SB._sig_ab(a, b, gy, uu, uy, IF, ik) for a in (alo, ahi)
+                       for b in (blo, bhi)]
+            s0 = -(gy * gy * IF - 1.0) / (uy * gy * IF + math.sqrt(
+                (uy * gy * IF) ** 2 - uu * IF * (gy * gy * IF - 1.0)))
+            assert grid.min() >= min(corners) - 1e-12 * abs(min(corners))
+            assert grid.max() <= s0 * (1.0 + 1e-12)
+            checked += 1
+    assert checked >= 400
+
+
+# ------------------------------------------------------------------------------------------
 # a face's rotated search (docs/robust-cones.md, section 2, rotated search of a face)
 # ------------------------------------------------------------------------------------------
 

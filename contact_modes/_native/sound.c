@@ -668,6 +668,34 @@ static inline void _meet_row(dual *d, int i, double lo, double hi)
     }
 }
 
+/* Enclosure [*lo, *hi] of (W^T D u / IF)^2 at the arc point (the exit root), from the
+ * discriminant with its 1 / kappa^4 terms cancelled (sound.py _den_sq). */
+static void _den_sq(const dual *M, const dual *ux, const dual *uy, const dual *um, double ik,
+                    double *lo, double *hi)
+{
+    double flo = 1.0 / M[S_IF].v[0][1];  /* F^2 (IF > 0) */
+    double fhi = 1.0 / M[S_IF].v[0][0];
+    double x2lo, x2hi, y2lo, y2hi, m2lo, m2hi, plo, phi_;
+    _isq(ux->v[0][0], ux->v[0][1], &x2lo, &x2hi);
+    _isq(uy->v[0][0], uy->v[0][1], &y2lo, &y2hi);
+    _isq(um->v[0][0], um->v[0][1], &m2lo, &m2hi);
+    _imul((x2lo + y2lo) + ik * m2lo, (x2hi + y2hi) + ik * m2hi, flo, fhi, &plo, &phi_);
+    const double *gy = M[S_G + 1].v[0];
+    const double *gm = M[S_G + 2].v[0];
+    double clo, chi, c2lo, c2hi, alo, ahi, a2lo, a2hi, blo, bhi, e2lo, e2hi;
+    _imul(ux->v[0][0], ux->v[0][1], gy[0], gy[1], &clo, &chi);  /* cross(u_xy, G_xy) */
+    _isq(clo, chi, &c2lo, &c2hi);
+    _imul(gm[0], gm[1], ux->v[0][0], ux->v[0][1], &alo, &ahi);  /* -(u_m G_x - G_m u_x) */
+    _isq(alo, ahi, &a2lo, &a2hi);
+    _imul(um->v[0][0], um->v[0][1], gy[0], gy[1], &alo, &ahi);
+    _imul(gm[0], gm[1], uy->v[0][0], uy->v[0][1], &blo, &bhi);
+    _isq(alo - bhi, ahi - blo, &e2lo, &e2hi);  /* (u_m G_y - G_m u_y)^2 */
+    double nlo = c2lo + ik * (a2lo + e2lo);
+    double nhi = c2hi + ik * (a2hi + e2hi);
+    *lo = plo - nhi;
+    *hi = phi_ - nlo;
+}
+
 /* Derivative rows of the arc point from the implicit function theorem, met in place
  * (sound.py _implicit_rows). */
 static void _implicit_rows(const dual *M, const dual *ux, const dual *uy, const dual *um,
@@ -685,6 +713,17 @@ static void _implicit_rows(const dual *M, const dual *ux, const dual *uy, const 
     _imul(kwlo, kwhi, um->v[0][0], um->v[0][1], &clo, &chi);
     double dlo = wulo + clo;
     double dhi = wuhi + chi;
+    /* at the exit root W^T D u = sqrt(b^2 - q c) > 0 (sound.py) */
+    double qlo, qhi;
+    _den_sq(M, ux, uy, um, ik, &qlo, &qhi);
+    if (qlo > 0.0) {
+        dlo = PYMAX(dlo, sqrt(qlo));
+        dhi = PYMIN(dhi, sqrt(qhi));
+        if (dlo > dhi) { /* rounding only */
+            dlo = 0.5 * (dlo + dhi);
+            dhi = dlo;
+        }
+    }
     if (!(dlo > 0.0 || dhi < 0.0))
         return;
     double idlo = PYMIN(1.0 / dlo, 1.0 / dhi);
@@ -919,6 +958,77 @@ static void _root_line(const dual *M, int n, int *flag, dual *restrict ex, dual 
     d_mul(&M[S_G + 2], c12, n, &t2);
     d_sub(&t1, &t2, n, &num);
     d_mul(&num, &iu, n, delta);
+}
+
+/* Meet the rows of the root candidate's A (in place) with their analytic form (sound.py
+ * _root_rows). */
+static void _root_rows(const dual *M, const dual *delta, double br, double sign, int n, dual *A)
+{
+    if (!(M[S_IF].v[0][0] > 0.0))
+        return;
+    dual ux, uy, c12, num, t1, t2;
+    d_mul(&M[S_W2 + 2], &M[S_W1], n, &t1);
+    d_mul(&M[S_W1 + 2], &M[S_W2], n, &t2);
+    d_sub(&t1, &t2, n, &ux);
+    d_mul(&M[S_W2 + 2], &M[S_W1 + 1], n, &t1);
+    d_mul(&M[S_W1 + 2], &M[S_W2 + 1], n, &t2);
+    d_sub(&t1, &t2, n, &uy);
+    d_mul(&M[S_W1], &M[S_W2 + 1], n, &t1);
+    d_mul(&M[S_W1 + 1], &M[S_W2], n, &t2);
+    d_sub(&t1, &t2, n, &c12);
+    d_mul(&ux, &M[S_G + 1], n, &t1);
+    d_mul(&M[S_G + 2], &c12, n, &t2);
+    d_sub(&t1, &t2, n, &num);
+    double x2lo, x2hi, y2lo, y2hi, d2lo, d2hi;
+    _isq(ux.v[0][0], ux.v[0][1], &x2lo, &x2hi);
+    _isq(uy.v[0][0], uy.v[0][1], &y2lo, &y2hi);
+    double u2lo = x2lo + y2lo;
+    double u2hi = x2hi + y2hi;
+    if (!(u2lo > 0.0))
+        return;
+    double iulo = 1.0 / sqrt(u2hi);
+    double iuhi = 1.0 / sqrt(u2lo);
+    double flo = 1.0 / sqrt(M[S_IF].v[0][1]);
+    double fhi = 1.0 / sqrt(M[S_IF].v[0][0]);
+    _isq(delta->v[0][0], delta->v[0][1], &d2lo, &d2hi);
+    double m2lo = flo * flo - d2hi;
+    if (!(m2lo > 0.0))
+        return;
+    double imlo = 1.0 / (fhi * sqrt(fhi * fhi - d2lo));
+    double imhi = 1.0 / (flo * sqrt(m2lo));
+    double hlo = -0.5 / M[S_IF].v[0][0];
+    double hhi = -0.5 / M[S_IF].v[0][1];
+    for (int i = 1; i < n - 1; i++) {
+        double alo, ahi, blo, bhi, t1lo, t1hi, qlo, qhi, dlo, dhi, glo, ghi;
+        double p1lo, p1hi, p2lo, p2hi, rlo, rhi, lo, hi;
+        _imul(ux.v[0][0], ux.v[0][1], uy.v[i][0], uy.v[i][1], &alo, &ahi);
+        _imul(uy.v[0][0], uy.v[0][1], ux.v[i][0], ux.v[i][1], &blo, &bhi);
+        _imul(alo - bhi, ahi - blo, 1.0 / u2hi, 1.0 / u2lo, &t1lo, &t1hi);
+        _imul(ux.v[0][0], ux.v[0][1], ux.v[i][0], ux.v[i][1], &alo, &ahi);
+        _imul(uy.v[0][0], uy.v[0][1], uy.v[i][0], uy.v[i][1], &blo, &bhi);
+        _imul(delta->v[0][0], delta->v[0][1], alo + blo, ahi + bhi, &qlo, &qhi);
+        _imul(qlo, qhi, iulo, iuhi, &qlo, &qhi);
+        _imul(num.v[i][0] - qhi, num.v[i][1] - qlo, iulo, iuhi, &dlo, &dhi);
+        _imul(M[S_IF].v[i][0], M[S_IF].v[i][1], hlo, hhi, &glo, &ghi);
+        _imul(glo, ghi, flo, fhi, &glo, &ghi);
+        _imul(dlo, dhi, flo, fhi, &p1lo, &p1hi);
+        _imul(delta->v[0][0], delta->v[0][1], glo, ghi, &p2lo, &p2hi);
+        _imul(p1lo - p2hi, p1hi - p2lo, imlo, imhi, &rlo, &rhi);
+        if (br > 0.0) {
+            lo = t1lo + rlo;
+            hi = t1hi + rhi;
+        } else {
+            lo = t1lo - rhi;
+            hi = t1hi - rlo;
+        }
+        if (sign < 0.0) {
+            double tmp = lo;
+            lo = -hi;
+            hi = -tmp;
+        }
+        _meet_row(A, i, lo, hi);
+    }
+    _tighten(A, n);
 }
 
 /* F^2 - delta^2: positive iff the line W_m = 0 meets the limit surface (twice). (Unused, as in
@@ -1558,10 +1668,217 @@ static double _thr_bound(double T, double sg, double dmax)
     return T + asin(q);
 }
 
-static int _thr_test(const dual *A, const dual *e, const dual *wq, int64_t kd, double ps,
+/* The arc parameter of the exit point for G_m = a, u_m = b, the rest fixed; -1 where G is not
+ * inside the surface (sound.py _sig_ab). */
+static double _sig_ab(double a, double b, double gy, double uu, double uy, double IF, double ik)
+{
+    double q = (uu + ik * b * b) * IF;
+    double h = (uy * gy + ik * a * b) * IF;
+    double c = (gy * gy + ik * a * a) * IF - 1.0;
+    double disc = h * h - q * c;
+    if (!(c < 0.0 && disc > 0.0))
+        return -1.0;
+    return -c / (h + sqrt(disc));
+}
+
+static inline void _qf_take(double v, double *lo, double *hi)
+{
+    *lo = PYMIN(*lo, v);
+    *hi = PYMAX(*hi, v);
+}
+
+/* Range of qa a^2 + 2 qb a b + qc b^2 over [alo, ahi] x [blo, bhi] (sound.py _qf_range). */
+static void _qf_range(double qa, double qb, double qc, double alo, double ahi, double blo,
+                      double bhi, double *lo, double *hi)
+{
+    *lo = INFINITY;
+    *hi = -INFINITY;
+    for (int ia = 0; ia < 2; ia++) {
+        double a = ia == 0 ? alo : ahi;
+        for (int ib = 0; ib < 2; ib++) {
+            double b = ib == 0 ? blo : bhi;
+            _qf_take(qa * a * a + 2.0 * qb * a * b + qc * b * b, lo, hi);
+        }
+        if (qc != 0.0) {
+            double b = -qb * a / qc;
+            if (blo < b && b < bhi)
+                _qf_take(qa * a * a + 2.0 * qb * a * b + qc * b * b, lo, hi);
+        }
+    }
+    for (int ib = 0; ib < 2; ib++) {
+        double b = ib == 0 ? blo : bhi;
+        if (qa != 0.0) {
+            double a = -qb * b / qa;
+            if (alo < a && a < ahi)
+                _qf_take(qa * a * a + 2.0 * qb * a * b + qc * b * b, lo, hi);
+        }
+    }
+    if (alo <= 0.0 && 0.0 <= ahi && blo <= 0.0 && 0.0 <= bhi)
+        _qf_take(0.0, lo, hi);
+}
+
+/* Range of c0 + c1 x + c2 x^2 over [xlo, xhi] (sound.py _quad_range). */
+static void _quad_range(double c0, double c1, double c2, double xlo, double xhi, double *lo,
+                        double *hi)
+{
+    *lo = c0 + c1 * xlo + c2 * xlo * xlo;
+    *hi = *lo;
+    _qf_take(c0 + c1 * xhi + c2 * xhi * xhi, lo, hi);
+    if (c2 != 0.0) {
+        double x = -c1 / (2.0 * c2);
+        if (xlo < x && x < xhi)
+            _qf_take(c0 + c1 * x + c2 * x * x, lo, hi);
+    }
+}
+
+/* cp [alo, ahi] + sp [blo, bhi] (d_scale then d_add; sound.py _lin2) */
+static inline void _lin2(double alo, double ahi, double blo, double bhi, double cp, double sp,
+                         double *lo, double *hi)
+{
+    double l1, h1, l2, h2;
+    if (cp >= 0.0) {
+        l1 = alo * cp;
+        h1 = ahi * cp;
+    } else {
+        l1 = ahi * cp;
+        h1 = alo * cp;
+    }
+    if (sp >= 0.0) {
+        l2 = blo * sp;
+        h2 = bhi * sp;
+    } else {
+        l2 = bhi * sp;
+        h2 = blo * sp;
+    }
+    *lo = l1 + l2;
+    *hi = h1 + h2;
+}
+
+static inline int _pt_val(const dual *d)
+{
+    return d->v[0][0] == d->v[0][1];
+}
+
+/* Meet the rows of the threshold function s (sv, in place) with those of its two-dimensional
+ * reduction where u_xy, G_xy and IF are fixed on the sub-box (sound.py _red_rows). */
+static void _red_rows(const dual *M, int64_t kd, double ps, double sign, double ux_t,
+                      double uy_t, const dual *wq, const dual *ah, dual *sv, double kscale,
+                      int n)
+{
+    double cp = kd == C_END0 ? 1.0 : (kd == C_END1 ? 0.0 : cos(ps));
+    double sp = kd == C_END0 ? 0.0 : (kd == C_END1 ? 1.0 : sin(ps));
+    if (!(_pt_val(&M[S_G]) && _pt_val(&M[S_G + 1]) && _pt_val(&M[S_IF])))
+        return;
+    for (int j = S_W1; j <= S_W1 + 1; j++) {
+        if (cp != 0.0 && !_pt_val(&M[j]))
+            return;
+        if (sp != 0.0 && !_pt_val(&M[j + 3]))
+            return;
+    }
+    double IF = M[S_IF].v[0][0];
+    if (!(M[S_G].v[0][0] == 0.0 && IF > 0.0))
+        return;
+    double ux = M[S_W1].v[0][0] * cp + M[S_W2].v[0][0] * sp;
+    double uy = M[S_W1 + 1].v[0][0] * cp + M[S_W2 + 1].v[0][0] * sp;
+    double gy = M[S_G + 1].v[0][0];
+    double alo = M[S_G + 2].v[0][0];
+    double ahi = M[S_G + 2].v[0][1];
+    double blo, bhi;
+    _lin2(M[S_W1 + 2].v[0][0], M[S_W1 + 2].v[0][1], M[S_W2 + 2].v[0][0], M[S_W2 + 2].v[0][1],
+          cp, sp, &blo, &bhi);
+    double ik = fabs(kscale);  /* kscale = omega / kappa^2, omega = +-1 */
+    double omega = kscale > 0.0 ? 1.0 : -1.0;
+    double uu = ux * ux + uy * uy;
+    double smin = INFINITY, s_ll = 0.0, s_hh = 0.0;
+    for (int ia = 0; ia < 2; ia++) {
+        double a = ia == 0 ? alo : ahi;
+        for (int ib = 0; ib < 2; ib++) {
+            double b = ib == 0 ? blo : bhi;
+            double sg = _sig_ab(a, b, gy, uu, uy, IF, ik);
+            if (!(sg > 0.0))
+                return;
+            smin = PYMIN(smin, sg);
+            if (ia == 0 && ib == 0)
+                s_ll = sg;
+            if (ia == 1 && ib == 1)
+                s_hh = sg;
+        }
+    }
+    double q0 = uu * IF;
+    double h0 = uy * gy * IF;
+    double c0 = gy * gy * IF - 1.0;
+    double d0 = h0 * h0 - q0 * c0;
+    if (!(c0 < 0.0 && d0 > 0.0))
+        return;
+    double smax = -c0 / (h0 + sqrt(d0));
+    double gu = uy * gy;
+    if (!(gu + smin * uu > 0.0))
+        return;
+    double wmlo = PYMAX(alo + s_ll * blo, wq[2].v[0][0]);
+    double wmhi = PYMIN(ahi + s_hh * bhi, wq[2].v[0][1]);
+    if (ux != 0.0) {
+        double t1 = wq[0].v[0][0] / ux;
+        double t2 = wq[0].v[0][1] / ux;
+        smin = PYMAX(smin, PYMIN(t1, t2));
+        smax = PYMIN(smax, PYMAX(t1, t2));
+    }
+    if (!(smin <= smax && wmlo <= wmhi))
+        return;
+    double wulo = gu + smin * uu;
+    double wuhi = gu + smax * uu;
+    double qlo, qhi;
+    _qf_range(-uu, uy * gy, 1.0 / IF - gy * gy, alo, ahi, blo, bhi, &qlo, &qhi);
+    double dd0 = uu / IF - ux * ux * gy * gy;
+    double dlo = dd0 + ik * qlo;
+    if (!(dlo > 0.0))
+        return;
+    double dnlo = sqrt(dlo);
+    double dnhi = sqrt(dd0 + ik * qhi);
+    double cs = sign * (ux_t * uy - uy_t * ux);
+    double p1, p2, p3, p4, glo, ghi;
+    _imul(wulo, wuhi, omega * ah->v[0][0], omega * ah->v[0][1], &p1, &p2);
+    _imul(wmlo, wmhi, cs, cs, &p3, &p4);
+    _imul(p1 + p3, p2 + p4, 1.0 / dnhi, 1.0 / dnlo, &glo, &ghi);
+    double idlo = 1.0 / dnhi;
+    double idhi = 1.0 / dnlo;
+    for (int i = 1; i < n - 1; i++) {
+        double mlo, mhi, t1lo, t1hi, t2lo, t2hi, plo, phi_, a1lo, a1hi, a2lo, a2hi, rlo, rhi;
+        _lin2(M[S_W1 + 2].v[i][0], M[S_W1 + 2].v[i][1], M[S_W2 + 2].v[i][0],
+              M[S_W2 + 2].v[i][1], cp, sp, &mlo, &mhi);  /* u_m's row */
+        double gmlo = M[S_G + 2].v[i][0];
+        double gmhi = M[S_G + 2].v[i][1];
+        _imul(smin, smax, mlo, mhi, &qlo, &qhi);
+        qlo += gmlo;  /* q_i = G_m,i + s u_m,i */
+        qhi += gmhi;
+        _imul(glo, ghi, qlo, qhi, &t1lo, &t1hi);
+        _imul(wmlo, wmhi, omega * ah->v[i][0], omega * ah->v[i][1], &t2lo, &t2hi);
+        _meet_row(sv, i, ik * (t1lo + t2lo), ik * (t1hi + t2hi));
+        /* the same grouped by W_m (sound.py) */
+        if (gmlo == gmhi && mlo == mhi)
+            _quad_range(gu * gmlo, gu * mlo + uu * gmlo, uu * mlo, smin, smax, &plo, &phi_);
+        else
+            _imul(wulo, wuhi, qlo, qhi, &plo, &phi_);
+        _imul(plo, phi_, omega * ah->v[0][0], omega * ah->v[0][1], &a1lo, &a1hi);
+        _imul(a1lo, a1hi, idlo, idhi, &a1lo, &a1hi);
+        _imul(qlo, qhi, idlo, idhi, &rlo, &rhi);
+        _imul(rlo, rhi, cs, cs, &rlo, &rhi);
+        if (omega > 0.0) {
+            rlo += ah->v[i][0];
+            rhi += ah->v[i][1];
+        } else {
+            rlo -= ah->v[i][1];
+            rhi -= ah->v[i][0];
+        }
+        _imul(wmlo, wmhi, rlo, rhi, &a2lo, &a2hi);
+        _meet_row(sv, i, ik * (a1lo + a2lo), ik * (a1hi + a2hi));
+    }
+}
+
+static int _thr_test(const dual *A, const dual *M, const dual *wq, int64_t kd, double ps,
                      double kscale, double sign, double T, int n, const point_ctx *px,
                      double *ubp)
 {
+    const dual *e = &M[S_E];
     if (!(A->v[0][0] > T - SB_PI && A->v[0][1] < T + SB_PI))
         return 0;
     double th = sign * T;
@@ -1591,6 +1908,7 @@ static int _thr_test(const dual *A, const dual *e, const dual *wq, int64_t kd, d
     }
     if (!(sv.v[n - 1][0] < 0.0) || px->nl < 0)  /* nl < 0: no axis sub-box to anchor in */
         return 0;
+    _red_rows(M, kd, ps, sign, ux, uy, wq, &a, &sv, kscale, n);
     double zf[MAX_UNCERTAIN_DIMS];
     double slack = 0.0;
     for (int64_t i = 0; i < px->ndim; i++)
@@ -1640,20 +1958,23 @@ static void cand_angle(const dual *M, int64_t kd, double ps, int kw, double br, 
         _angle_at(dx, dy, e_a, sign, n, &f1, &A);
         if (kd == C_ROOT) {
             int f3 = 0;
-            dual B;
+            dual B, ex, ey, delta, c12;
+            const dual *dl;
             if ((cached & 2) != 0) {
                 root_angle(M, &LC[0], &LC[1], &LC[2], br, e_a, sign, n, &f3, &B);
+                dl = &LC[2];
             } else {
-                dual ex, ey, delta, c12;
                 _root_line(M, n, &f3, &ex, &ey, &delta, &c12);
                 root_angle(M, &ex, &ey, &delta, br, e_a, sign, n, &f3, &B);
+                dl = &delta;
             }
             if (f3 == 0) {
-                if (f1 == 0) {
+                /* the rows also in their analytic form (sound.py) */
+                if (f1 == 0)
                     d_meet(&A, &B, n, out);
-                    return;
-                }
-                d_copy(&B, n, out);
+                else
+                    d_copy(&B, n, out);
+                _root_rows(M, dl, br, sign, n, out);
                 return;
             }
         }
@@ -2715,7 +3036,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                     int arc = kq == C_END0 || kq == C_END1 || kq == C_TAN;
                     double ut;
                     if (amode == 1 && arc && A.v[0][1] > L + tol &&
-                        _thr_test(&A, &M[S_E], Wq, kq, jp[q], omega * ik, sign, L + tol, nm,
+                        _thr_test(&A, M, Wq, kq, jp[q], omega * ik, sign, L + tol, nm,
                                   &pctx, &ut)) {
                         ub = PYMAX(ub, ut);  /* settled: no need to shrink W_m's range */
                         continue;
@@ -2806,7 +3127,7 @@ static int edge_bound(int side, double ref, double L0, double phi, double gx, do
                         }
                     }
                     if (arc && ubq > L + tol &&
-                        _thr_test(&A, &M[S_E], Wq, kq, jp[q], omega * ik, sign, L + tol, nm,
+                        _thr_test(&A, M, Wq, kq, jp[q], omega * ik, sign, L + tol, nm,
                                   &pctx, &ut))
                         ubq = ut;
                     if (ubq > ub)
