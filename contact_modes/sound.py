@@ -1082,6 +1082,11 @@ def _sig_ab(a, b, gy, uu, uy, IF, ik):
     return -c / (h + math.sqrt(disc))
 
 
+def _qf_take(lo, hi, v):
+    """[lo, hi] widened to hold v."""
+    return min(lo, v), max(hi, v)
+
+
 def _qf_range(qa, qb, qc, alo, ahi, blo, bhi):
     """Range of the quadratic form qa a^2 + 2 qb a b + qc b^2 over [alo, ahi] x [blo, bhi]: its
     corners, its stationary points along the edges, and 0 (its only interior stationary value)
@@ -1092,26 +1097,19 @@ def _qf_range(qa, qb, qc, alo, ahi, blo, bhi):
         a = alo if ia == 0 else ahi
         for ib in range(2):
             b = blo if ib == 0 else bhi
-            v = qa * a * a + 2.0 * qb * a * b + qc * b * b
-            lo = min(lo, v)
-            hi = max(hi, v)
+            lo, hi = _qf_take(lo, hi, qa * a * a + 2.0 * qb * a * b + qc * b * b)
         if qc != 0.0:
             b = -qb * a / qc
             if blo < b < bhi:
-                v = qa * a * a + 2.0 * qb * a * b + qc * b * b
-                lo = min(lo, v)
-                hi = max(hi, v)
+                lo, hi = _qf_take(lo, hi, qa * a * a + 2.0 * qb * a * b + qc * b * b)
     for ib in range(2):
         b = blo if ib == 0 else bhi
         if qa != 0.0:
             a = -qb * b / qa
             if alo < a < ahi:
-                v = qa * a * a + 2.0 * qb * a * b + qc * b * b
-                lo = min(lo, v)
-                hi = max(hi, v)
+                lo, hi = _qf_take(lo, hi, qa * a * a + 2.0 * qb * a * b + qc * b * b)
     if alo <= 0.0 <= ahi and blo <= 0.0 <= bhi:
-        lo = min(lo, 0.0)
-        hi = max(hi, 0.0)
+        lo, hi = _qf_take(lo, hi, 0.0)
     return lo, hi
 
 
@@ -1119,15 +1117,11 @@ def _quad_range(c0, c1, c2, xlo, xhi):
     """Range of c0 + c1 x + c2 x^2 over [xlo, xhi]."""
     lo = c0 + c1 * xlo + c2 * xlo * xlo
     hi = lo
-    v = c0 + c1 * xhi + c2 * xhi * xhi
-    lo = min(lo, v)
-    hi = max(hi, v)
+    lo, hi = _qf_take(lo, hi, c0 + c1 * xhi + c2 * xhi * xhi)
     if c2 != 0.0:
         x = -c1 / (2.0 * c2)
         if xlo < x < xhi:
-            v = c0 + c1 * x + c2 * x * x
-            lo = min(lo, v)
-            hi = max(hi, v)
+            lo, hi = _qf_take(lo, hi, c0 + c1 * x + c2 * x * x)
     return lo, hi
 
 
@@ -2416,20 +2410,17 @@ def _maybe_jit():
     from ._jit import install  # the C library, or numba (cached on disk), or plain Python
     from .native import SOUND_WRAPPERS
 
-    install(globals(), ("_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc",
-                 "d_mul", "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar",
-                 "_contact", "_cross_m", "model", "_gravity_c", "_meet_row", "_implicit_rows",
-                 "psi_W", "psi_point", "psi_vform",
-                 "_root_line", "_root_rows", "root_disc", "root_point", "root_angle", "root_from_line",
-                 "angle_dual", "_point_loads", "_point_arc", "point_candidate", "point_wm",
-                 "point_end_vec", "_anchor", "_thr_bound", "_sig_ab", "_qf_range", "_quad_range",
-                 "_lin2",
-                 "_red_rows", "_thr_test", "_wm_tight", "_den_sq",
-                 "point_cone", "_edge_at", "_cand_dir", "_free_dims",
-                 "_fold_pinned", "_bisect_into", "_face_rot",
-                 "_angle_rect", "_angle_any", "_angle_at", "_turn_rows", "cand_angle",
-                 "_centre_branch", "_topology",
-                 "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)
+    install(globals(), (
+        "_imul", "_tighten", "d_meet", "d_const", "d_add", "d_sub", "d_scale", "d_addc", "d_mul",
+        "_isq", "d_sq", "d_recip", "d_div", "d_sqrt", "d_atan", "_bvar", "_contact", "_cross_m",
+        "model", "_gravity_c", "_meet_row", "_den_sq", "_implicit_rows", "psi_W", "psi_point",
+        "psi_vform", "_root_line", "_root_rows", "root_disc", "root_point", "root_angle",
+        "root_from_line", "angle_dual", "_point_loads", "_point_arc", "point_candidate",
+        "point_wm", "point_end_vec", "_anchor", "_thr_bound", "_sig_ab", "_qf_take", "_qf_range",
+        "_quad_range", "_lin2", "_red_rows", "_thr_test", "_wm_tight", "point_cone", "_edge_at",
+        "_cand_dir", "_free_dims", "_fold_pinned", "_bisect_into", "_face_rot", "_angle_rect",
+        "_angle_any", "_angle_at", "_turn_rows", "cand_angle", "_centre_branch", "_topology",
+        "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)
 
 
 _maybe_jit()

@@ -153,7 +153,10 @@ def test_default_plan_slips_at_most_1p1_greedy_with_margin(name):
     per-step least-slip plan with that margin), which the improvement converges to."""
     problem = PlanningProblem(load_scenario(name))
     greedy = GreedyPlanner().solve(problem).total_slip()
-    inset = GreedyPlanner(edge_inset=math.radians(0.25)).solve(problem.for_search()).total_slip()
+    # the reference in the vertex rule's cones (in the sound cone the inset greedy finds no
+    # nominal arc point inside S2's 84 deg cone; the search's re-aim does)
+    inset = GreedyPlanner(edge_inset=math.radians(0.25)).solve(
+        PlanningProblem(problem.scenario, robust_method="vertex")).total_slip()
     for seed in (0, 7):
         plan = RRTPlanner(seed=seed, harden=False).solve(problem).plan
         assert plan.total_slip() <= 1.1 * greedy
@@ -163,8 +166,10 @@ def test_default_plan_slips_at_most_1p1_greedy_with_margin(name):
             cw = st.cone[1] - st.cone[0]
             assert st.margin >= min(math.radians(0.25), 0.49 * cw) - 1e-9
         assert math.degrees(plan.least_margin()) >= (0.2 if name == "s1-single-pivot" else 0.19)
-        # the search converged to the 0.25 deg inset greedy plan of the vertex rule; re-aimed
-        # into the sound cone it moves by a few tenths of a per cent
+        # the search (in the sound cone, the default since 2026-12-25; the same slip and
+        # margins as with the vertex rule's on both seeds) converged to the 0.25 deg inset greedy
+        # plan of the vertex rule; re-aimed into the sound cone it moves by a few tenths of a
+        # per cent
         assert plan.total_slip() == pytest.approx(inset, rel=0.01)
         assert plan.stats["improve_converged"] is True
         assert plan.final.angle == problem.scenario.task.goal_angle
@@ -322,12 +327,13 @@ def test_one_robust_oracle_for_every_planner(s1):
         model = KinoModel(problem, False, 1.0, 0.0)
         assert model.cone(model.x0) == (ref.lo, ref.hi)
     # the vertex method is paper eq. 13, computed here directly from the oracle; the default
-    # is the sound cone, the search's oracle the vertex rule
+    # is the sound cone, the search's oracle too unless asked for the vertex rule
     direct = vertex_oracle(s1, st.mode).intersection(st.angle, st.grasp).cone
     ref = robust_cone(s1, st.angle, st.grasp, st.mode, "vertex")
     assert (direct.lo, direct.hi) == (ref.lo, ref.hi)
     assert DEFAULT_ROBUST_METHOD == "sound" and PlanningProblem(s1).for_search().robust_method \
-        == "vertex"
+        == "sound"
+    assert PlanningProblem(s1, search_method="vertex").for_search().robust_method == "vertex"
     assert PlanningProblem(s1, robust=False).robust_arg is False
     with pytest.raises(ValueError, match="robust_method"):
         PlanningProblem(s1, robust_method="nope")

@@ -510,6 +510,21 @@ def _setup(scn):
     return args, (fingers, kappa, base0, bdim, bhw, nv, ns, nc), ndim
 
 
+def _model_at(scn, su, phi, zlo, zhi):
+    """The model duals over [zlo, zhi] at phi (None if it flags) and point_candidate's
+    arguments after br; su = _setup(scn)."""
+    import contact_modes.sound as SB
+
+    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, _ = su
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+    gx0, gy0 = scn.grasp.position
+    pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
+    flag = np.zeros(1, dtype=np.int64)
+    M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
+                 fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
+    return (None if flag[0] != 0 else M), pt
+
+
 def _sub_box(rng, ndim):
     c = rng.uniform(-1.0, 1.0, ndim)
     w = rng.choice([0.125, 0.25, 0.5, 1.0], ndim)
@@ -541,23 +556,20 @@ def test_reduced_rows_of_the_threshold_function_hold(s1, s2, name, lo_deg, hi_de
     import contact_modes.sound as SB
 
     scn = {"s1": s1, "s2": s2}[name]
-    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(scn)
-    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+    su = _setup(scn)
+    omega, ndim, kappa = su[0][0], su[2], su[1][1]
     ik = 1.0 / kappa**2
     rng = np.random.default_rng(21)
-    gx0, gy0 = scn.grasp.position
     fmap = np.arange(ndim, dtype=np.int64)
     rows = halved = 0
     for _ in range(120):
         phi = r(rng.uniform(lo_deg, hi_deg))
         zlo, zhi = _sub_box(rng, ndim)
-        pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
-        flag = np.zeros(1, dtype=np.int64)
-        M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
-        if flag[0] != 0:
+        M, pt = _model_at(scn, su, phi, zlo, zhi)
+        if M is None:
             continue
         zs = zlo + rng.random((25, ndim)) * (zhi - zlo)
+        flag = np.zeros(1, dtype=np.int64)
         for kd in (SB.C_END0, SB.C_END1):
             cp, sp = (1.0, 0.0) if kd == SB.C_END0 else (0.0, 1.0)
             flag[0] = 0
@@ -602,20 +614,17 @@ def test_analytic_rows_of_a_root_candidate_hold_and_tighten(s2):
     good share of them (measured: 964 of 4 000 rows)."""
     import contact_modes.sound as SB
 
-    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(s2)
-    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
+    su = _setup(s2)
+    ndim = su[2]
     rng = np.random.default_rng(22)
-    gx0, gy0 = s2.grasp.position
     rows = halved = 0
     for _ in range(200):
         phi = r(rng.uniform(40.0, 70.0))
         zlo, zhi = _sub_box(rng, ndim)
-        pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
-        flag = np.zeros(1, dtype=np.int64)
-        M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
-        if flag[0] != 0:
+        M, pt = _model_at(s2, su, phi, zlo, zhi)
+        if M is None:
             continue
+        flag = np.zeros(1, dtype=np.int64)
         ex, ey, delta, c12 = SB._root_line(M, flag)
         if flag[0] != 0:
             continue
@@ -659,22 +668,18 @@ def test_arc_point_rows_hold_with_the_square_root_denominator():
     d["uncertainty"].update({"surfaces.floor.friction": 0.02, "surfaces.wall.friction": 0.02,
                              "object.mass": 0.01, "grasp.force": 1.0, "grasp.friction": 0.02})
     scn = scenario_from_dict(d)
-    (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(scn)
-    fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
-    ik = 1.0 / kappa**2
+    su = _setup(scn)
+    ndim, ik = su[2], 1.0 / su[1][1] ** 2
     rng = np.random.default_rng(24)
-    gx0, gy0 = scn.grasp.position
     boxes = narrower = 0
     for _ in range(100):
         phi = r(rng.uniform(60.0, 85.0))
         zlo, zhi = _sub_box(rng, ndim)
         zlo, zhi = 0.25 * zlo, 0.25 * zhi
-        pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
-        flag = np.zeros(1, dtype=np.int64)
-        M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
-        if flag[0] != 0:
+        M, pt = _model_at(scn, su, phi, zlo, zhi)
+        if M is None:
             continue
+        flag = np.zeros(1, dtype=np.int64)
         for kd, j in ((SB.C_END0, SB.S_W1), (SB.C_END1, SB.S_W2)):
             cp, sp = (1.0, 0.0) if kd == SB.C_END0 else (0.0, 1.0)
             flag[0] = 0
@@ -736,17 +741,13 @@ def test_the_arc_parameter_is_least_at_a_corner_of_its_rectangle(s1, s2):
     checked = 0
     rng = np.random.default_rng(23)
     for scn in (s1, s2):
-        (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, ndim = _setup(scn)
-        fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
-        ik = 1.0 / kappa**2
-        gx0, gy0 = scn.grasp.position
+        su = _setup(scn)
+        ndim, ik = su[2], 1.0 / su[1][1] ** 2
         for _ in range(250):
             phi = r(rng.uniform(40.0, 89.0))
-            flag = np.zeros(1, dtype=np.int64)
-            zlo, zhi = -np.ones(ndim), np.ones(ndim)
-            M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide,
-                         snormal, fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True,
-                         NOROT, zlo)
+            M, _ = _model_at(scn, su, phi, -np.ones(ndim), np.ones(ndim))
+            if M is None:
+                continue
             j = SB.S_W1 if rng.random() < 0.5 else SB.S_W2
             ux, uy = M[j][0, 0], M[j + 1][0, 0]
             gy, IF = M[SB.S_G + 1][0, 0], M[SB.S_IF][0, 0]

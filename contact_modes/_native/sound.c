@@ -668,6 +668,15 @@ static inline void _meet_row(dual *d, int i, double lo, double hi)
     }
 }
 
+/* _meet_row with [lo, hi] of the angle, for sign * angle (sign = +-1) */
+static inline void _meet_row_signed(dual *d, int i, double lo, double hi, double sign)
+{
+    if (sign < 0.0)
+        _meet_row(d, i, -hi, -lo);
+    else
+        _meet_row(d, i, lo, hi);
+}
+
 /* Enclosure [*lo, *hi] of (W^T D u / IF)^2 at the arc point (the exit root), from the
  * discriminant with its 1 / kappa^4 terms cancelled (sound.py _den_sq). */
 static void _den_sq(const dual *M, const dual *ux, const dual *uy, const dual *um, double ik,
@@ -1021,12 +1030,7 @@ static void _root_rows(const dual *M, const dual *delta, double br, double sign,
             lo = t1lo - rhi;
             hi = t1hi - rlo;
         }
-        if (sign < 0.0) {
-            double tmp = lo;
-            lo = -hi;
-            hi = -tmp;
-        }
-        _meet_row(A, i, lo, hi);
+        _meet_row_signed(A, i, lo, hi, sign);
     }
     _tighten(A, n);
 }
@@ -1637,12 +1641,7 @@ static void _turn_rows(const dual *A, const dual *k, const dual *M, const dual *
         double nlo = ((t1lo - t2hi) - t3hi) + (plo - qhi);
         double nhi = ((t1hi - t2lo) - t3lo) + (phi_ - qlo);
         _imul(nlo, nhi, ilo, ihi, &glo, &ghi);
-        if (sign < 0.0) {
-            double tmp = glo;
-            glo = -ghi;
-            ghi = -tmp;
-        }
-        _meet_row(out, i, glo, ghi);
+        _meet_row_signed(out, i, glo, ghi, sign);
     }
     _tighten(out, n);
 }

@@ -21,9 +21,11 @@ over the whole uncertainty box (docs/robust-cones.md); ``vertex``, the paper's e
 box vertices (not sound, for comparison); ``box``, a grid plus optimiser."""
 DEFAULT_ROBUST_METHOD = "sound"
 """The robust cone of every exported plan, of the greedy planners and of certification."""
-SEARCH_ROBUST_METHOD = "vertex"
-"""The robust oracle inside the OMPL search (thousands of queries: the sound cone costs 40-300x
-more); the search's plan is then re-aimed into the sound cone (planning.certify.harden)."""
+SEARCH_ROBUST_METHOD = DEFAULT_ROBUST_METHOD
+"""The robust oracle inside the OMPL search: the sound cone as everywhere else (2.9-4.7x the
+vertex rule per query on S1 and S2, docs/robust-cones.md section 6; planning medians within
+1.0-1.4x of the vertex rule's, README). ``"vertex"`` stays selectable. The search's plan is
+then re-integrated and hardened in the sound cone (planning.certify.harden)."""
 
 
 def robust_cone(scenario: Scenario, angle: float, grasp, mode: ContactMode,
@@ -45,8 +47,8 @@ class PlanningProblem:
 
     ``robust`` plans with the robust cone (default when the scenario declares uncertainty);
     ``robust_method`` (:data:`ROBUST_METHODS`, default ``"sound"``) judges exported plans;
-    ``search_method`` is the faster oracle the OMPL search may use before the plan is re-aimed
-    into the ``robust_method`` cone;
+    ``search_method`` is the OMPL search's oracle (default ``"sound"`` too; ``"vertex"`` is
+    faster and not sound) before the plan is re-aimed into the ``robust_method`` cone;
     ``step`` (rad) is the largest rotation increment of an exported step (<= 1 deg);
     ``penetration_tol`` (m) how far a non-contact vertex may sink into a surface.
     """

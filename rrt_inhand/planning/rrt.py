@@ -182,7 +182,7 @@ class RRTPlanner:
                               "other way", start.angle)
         t0 = time.perf_counter()
         multi = is_multimode(problem)
-        final, problem = problem, problem.for_search()  # the search's fast oracle
+        final, problem = problem, problem.for_search()  # the search's oracle
         budget = max(self._slip_budget(problem, MultiModePlanner() if multi else None), 1e-4)
         deadline = time.perf_counter() + self.time_limit  # search and improvement
         model = KinoModel(problem, multi, budget, self.margin)
