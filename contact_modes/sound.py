@@ -1125,20 +1125,17 @@ def _quad_range(c0, c1, c2, xlo, xhi):
     return lo, hi
 
 
+def _iscale(lo, hi, k):
+    """k [lo, hi] (as d_scale)."""
+    if k >= 0.0:
+        return lo * k, hi * k
+    return hi * k, lo * k
+
+
 def _lin2(alo, ahi, blo, bhi, cp, sp):
     """cp [alo, ahi] + sp [blo, bhi] (d_scale then d_add)."""
-    if cp >= 0.0:
-        l1 = alo * cp
-        h1 = ahi * cp
-    else:
-        l1 = ahi * cp
-        h1 = alo * cp
-    if sp >= 0.0:
-        l2 = blo * sp
-        h2 = bhi * sp
-    else:
-        l2 = bhi * sp
-        h2 = blo * sp
+    l1, h1 = _iscale(alo, ahi, cp)
+    l2, h2 = _iscale(blo, bhi, sp)
     return l1 + l2, h1 + h2
 
 
@@ -2417,7 +2414,7 @@ def _maybe_jit():
         "psi_vform", "_root_line", "_root_rows", "root_disc", "root_point", "root_angle",
         "root_from_line", "angle_dual", "_point_loads", "_point_arc", "point_candidate",
         "point_wm", "point_end_vec", "_anchor", "_thr_bound", "_sig_ab", "_qf_take", "_qf_range",
-        "_quad_range", "_lin2", "_red_rows", "_thr_test", "_wm_tight", "point_cone", "_edge_at",
+        "_quad_range", "_iscale", "_lin2", "_red_rows", "_thr_test", "_wm_tight", "point_cone", "_edge_at",
         "_cand_dir", "_free_dims", "_fold_pinned", "_bisect_into", "_face_rot", "_angle_rect",
         "_angle_any", "_angle_at", "_turn_rows", "cand_angle", "_centre_branch", "_topology",
         "line_search", "edge_bound", "sound_batch"), SOUND_WRAPPERS)

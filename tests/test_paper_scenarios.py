@@ -88,7 +88,7 @@ def test_s1_four_vertex_cones_empty_at_90deg(s1):
 def test_s1_robust_cone_narrows_near_60(s1):
     # MECHANICS 9 (computed with the vertex rule): about 0.5 deg wide at the initial grasp at
     # 60 deg; over the whole box it is narrower: the true worst case is 0.31-0.35 deg wide
-    # (tests/test_sound_cones.py computes it independently), the sound cone 0.331 deg
+    # (tests/test_sound_cones.py computes it independently), the sound cone 0.319 deg
     c = robust_motion_cone(s1, r(60), method="vertex")
     assert math.degrees(c.width) == pytest.approx(0.5, abs=0.1)
     sound = robust_motion_cone(s1, r(60))
@@ -97,7 +97,7 @@ def test_s1_robust_cone_narrows_near_60(s1):
 
 def test_s1_robust_greedy_plan(s1):
     # MECHANICS 9: the robust greedy plan 89 -> 60 succeeds; its cone is ~2.4 deg wide at the end
-    # (the 2.4 deg is the vertex rule's; the sound cone there is 1.37 deg wide)
+    # (the 2.4 deg is the vertex rule's; the sound cone there is 1.36 deg wide)
     plan = GreedyPlanner().solve(PlanningProblem(s1, robust_method="vertex"))
     assert plan.robust
     assert math.degrees(plan.final.angle) == pytest.approx(60.0, abs=1e-9)

@@ -1730,25 +1730,25 @@ static void _quad_range(double c0, double c1, double c2, double xlo, double xhi,
     }
 }
 
+/* k [lo, hi] (as d_scale; sound.py _iscale) */
+static inline void _iscale(double lo, double hi, double k, double *rlo, double *rhi)
+{
+    if (k >= 0.0) {
+        *rlo = lo * k;
+        *rhi = hi * k;
+    } else {
+        *rlo = hi * k;
+        *rhi = lo * k;
+    }
+}
+
 /* cp [alo, ahi] + sp [blo, bhi] (d_scale then d_add; sound.py _lin2) */
 static inline void _lin2(double alo, double ahi, double blo, double bhi, double cp, double sp,
                          double *lo, double *hi)
 {
     double l1, h1, l2, h2;
-    if (cp >= 0.0) {
-        l1 = alo * cp;
-        h1 = ahi * cp;
-    } else {
-        l1 = ahi * cp;
-        h1 = alo * cp;
-    }
-    if (sp >= 0.0) {
-        l2 = blo * sp;
-        h2 = bhi * sp;
-    } else {
-        l2 = bhi * sp;
-        h2 = blo * sp;
-    }
+    _iscale(alo, ahi, cp, &l1, &h1);
+    _iscale(blo, bhi, sp, &l2, &h2);
     *lo = l1 + l2;
     *hi = h1 + h2;
 }
