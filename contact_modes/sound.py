@@ -1141,14 +1141,17 @@ def _lin2(alo, ahi, blo, bhi, cp, sp):
 
 def _red_rows(M, kd, ps, sign, ux_t, uy_t, wq, ah, sv, kscale):
     """Meet the derivative rows of the threshold function s = k a - b of _thr_test (sv, in
-    place) with those of its two-dimensional reduction (docs/robust-cones.md, threshold test).
-    Where u_xy, G_xy and IF are fixed on the sub-box (their enclosures are points), the arc
-    point depends on the sub-box only through a = G_m and b = u_m, and
-    s_i = (ik / Den) (omega (W.u)_xy a_hat + C W_m) (G_m,i + s u_m,i) + k a_hat_i, with
+    place) with those of its two-dimensional reduction (docs/robust-cones.md, section 2, rows
+    of s by reduction). Where u_xy, G_xy and IF are fixed on the sub-box (their enclosures are
+    points), the arc point depends on the sub-box only through a = G_m and b = u_m, and with
+    sigma the arc parameter and q_i = G_m,i + sigma u_m,i,
+    s_i = (ik / Den) (omega (W.u)_xy a_hat + C W_m) q_i + k a_hat_i
+        = ik (omega a_hat (W.u)_xy q_i / Den + W_m (C q_i / Den + omega a_hat_i)),
     Den = W^T D u / IF = sqrt(D0 + Q(a, b) / kappa^2) (Q a quadratic form), a_hat = sign
-    cross(u_T, e) (ah) and C = sign cross(u_T, u_xy). Its factors are bounded over the
-    rectangle of (a, b): there the arc parameter is least at a corner and at most its value for
-    u_m = G_m = 0, and W_m grows with a and with b. Nothing happens where it does not apply."""
+    cross(u_T, e) (ah) and C = sign cross(u_T, u_xy). The factors are bounded over the
+    rectangle of (a, b): there sigma is least at a corner and at most its value for
+    u_m = G_m = 0, W_m grows with a and with b, and Q's range is exact; (W.u)_xy q_i is a
+    quadratic in sigma. Nothing happens where the reduction does not apply."""
     cp = 1.0 if kd == C_END0 else (0.0 if kd == C_END1 else math.cos(ps))
     sp = 0.0 if kd == C_END0 else (1.0 if kd == C_END1 else math.sin(ps))
     for j in (S_G, S_G + 1, S_IF):
