@@ -43,6 +43,15 @@ def r(deg: float) -> float:
     return math.radians(deg)
 
 
+def _setup(scn):
+    """The sound kernels' mode arguments, the point model's arguments after the angle and
+    grasp, and the number of box dimensions, for scn's own mode."""
+    orc = SoundOracle(scn, scn.mode)
+    args = orc.vertices._args[:8]
+    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
+    return args, (fingers, kappa, base0, bdim, bhw, nv, ns, nc), ndim
+
+
 # ------------------------------------------------------------------------------------------
 # independent worst cases over the box
 # ------------------------------------------------------------------------------------------
@@ -381,10 +390,8 @@ def test_corner_bounds_of_a_straddling_wm_enclose_it_and_narrow_it(s1, s2, name,
     import contact_modes.sound as SB
 
     scn = {"s1": s1, "s2": s2}[name]
-    orc = SoundOracle(scn, scn.mode)
-    (omega, kind, ctype, cidx, eidx, along, slide, snormal) = orc.vertices._args[:8]
-    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
-    ik = 1.0 / kappa**2
+    su = _setup(scn)
+    ndim, ik = su[2], 1.0 / su[1][1] ** 2
     rng = np.random.default_rng(7)
     gx0, gy0 = scn.grasp.position
     narrowed = straddled = 0
@@ -394,11 +401,10 @@ def test_corner_bounds_of_a_straddling_wm_enclose_it_and_narrow_it(s1, s2, name,
         c = rng.uniform(-1.0, 1.0, ndim)
         w = rng.choice([0.25, 0.5, 1.0], ndim)
         zlo, zhi = np.maximum(c - w, -1.0), np.minimum(c + w, 1.0)
+        M, pt = _model_at(scn, su, phi, zlo, zhi, (gx, gy))
+        if M is None:
+            continue
         flag = np.zeros(1, dtype=np.int64)
-        M = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
-        pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-              kappa, base0, bdim, bhw, nv, ns, nc)
         fmap = np.arange(ndim, dtype=np.int64)
         for cp, sp, kd in ((1.0, 0.0, SB.C_END0), (0.0, 1.0, SB.C_END1)):
             _, _, wm = SB.psi_W(M, cp, sp, ik, flag)
@@ -434,10 +440,8 @@ def test_the_threshold_test_never_passes_below_an_admissible_point(s1, s2, name,
     import contact_modes.sound as SB
 
     scn = {"s1": s1, "s2": s2}[name]
-    orc = SoundOracle(scn, scn.mode)
-    (omega, kind, ctype, cidx, eidx, along, slide, snormal) = orc.vertices._args[:8]
-    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
-    ik = 1.0 / kappa**2
+    su = _setup(scn)
+    omega, ndim, ik = su[0][0], su[2], 1.0 / su[1][1] ** 2
     rng = np.random.default_rng(11)
     gx0, gy0 = scn.grasp.position
     fmap = np.arange(ndim, dtype=np.int64)
@@ -448,17 +452,12 @@ def test_the_threshold_test_never_passes_below_an_admissible_point(s1, s2, name,
         c = rng.uniform(-1.0, 1.0, ndim)
         w = rng.choice([0.125, 0.25, 0.5, 1.0], ndim)
         zlo, zhi = np.maximum(c - w, -1.0), np.minimum(c + w, 1.0)
-        pt = (phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal, fingers,
-              kappa, base0, bdim, bhw, nv, ns, nc)
+        M, pt = _model_at(scn, su, phi, zlo, zhi, (gx, gy))
         pc = np.zeros(8)
         SB.point_cone(0.5 * (zlo + zhi), *pt, pc)
-        if pc[6] != 0:
+        if pc[6] != 0 or M is None:
             continue
         flag = np.zeros(1, dtype=np.int64)
-        M = SB.model(phi, gx, gy, omega, kind, ctype, cidx, eidx, along, slide, snormal,
-                     fingers, base0, bdim, bhw, nv, ns, zlo, zhi, flag, True, NOROT, zlo)
-        if flag[0] != 0:
-            continue
         n = M.shape[1]
         zs = zlo + rng.random((400, ndim)) * (zhi - zlo)
         for kd in (SB.C_END0, SB.C_END1):
@@ -503,21 +502,14 @@ def test_the_threshold_test_never_passes_below_an_admissible_point(s1, s2, name,
 # the reductions (docs/robust-cones.md, section 2 "rows of s by reduction", section 3)
 # ------------------------------------------------------------------------------------------
 
-def _setup(scn):
-    orc = SoundOracle(scn, scn.mode)
-    args = orc.vertices._args[:8]
-    fingers, kappa, base0, bdim, bhw, nv, ns, nc, ndim = orc._extra[:9]
-    return args, (fingers, kappa, base0, bdim, bhw, nv, ns, nc), ndim
-
-
-def _model_at(scn, su, phi, zlo, zhi):
-    """The model duals over [zlo, zhi] at phi (None if it flags) and point_candidate's
-    arguments after br; su = _setup(scn)."""
+def _model_at(scn, su, phi, zlo, zhi, grasp=None):
+    """The model duals over [zlo, zhi] at phi and grasp (the scenario's by default; None if
+    the model flags) and point_candidate's arguments after br; su = _setup(scn)."""
     import contact_modes.sound as SB
 
     (omega, kind, ctype, cidx, eidx, along, slide, snormal), extra, _ = su
     fingers, kappa, base0, bdim, bhw, nv, ns, nc = extra
-    gx0, gy0 = scn.grasp.position
+    gx0, gy0 = scn.grasp.position if grasp is None else grasp
     pt = (phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal, *extra)
     flag = np.zeros(1, dtype=np.int64)
     M = SB.model(phi, gx0, gy0, omega, kind, ctype, cidx, eidx, along, slide, snormal,
